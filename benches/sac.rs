@@ -1,0 +1,6 @@
+//! SAC update benches (owned by the framework work).
+use criterion::{criterion_group, Criterion};
+
+fn placeholder(_c: &mut Criterion) {}
+
+criterion_group!(benches, placeholder);

@@ -1,0 +1,1 @@
+//! Integration tests of the `rdrl` framework (owned by the framework work).

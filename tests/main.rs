@@ -1,0 +1,3 @@
+//! The one integration-test binary of the workspace: a module per topic.
+
+mod framework;
