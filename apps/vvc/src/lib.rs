@@ -1,1 +1,14 @@
-//! placeholder
+//! # vvc — inverter-based Volt-Var control with residual deep RL
+//!
+//! The application crate of the workspace, built on the generic [`rdrl`] framework:
+//!
+//! * [`case`] — MATPOWER `.m` case files (strict parser, embedded feeders);
+//! * [`network`] — the validated per-unit network model and its radial tree;
+//! * [`pf`] — AC power flow by Newton-Raphson on a sparse faer LU.
+//!
+//! Power-system quantities are `f64`, per unit on the case's `baseMVA` unless a field
+//! name says otherwise (`_mw`, `_kw`, `_deg`).
+
+pub mod case;
+pub mod network;
+pub mod pf;

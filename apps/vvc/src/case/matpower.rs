@@ -1,0 +1,673 @@
+//! A strict reader for MATPOWER case files (format version 2).
+//!
+//! It accepts the `mpc.baseMVA`, `mpc.bus`, `mpc.gen`, `mpc.branch` and `mpc.gencost`
+//! blocks in any order (rows separated by newlines or `;`, numbers by tabs, spaces or
+//! commas, `%` comments, `...` continuations, exponents), and it *executes* the unit
+//! conversion statements that MATPOWER's distribution cases append (ohm → p.u. for branch
+//! `r`/`x`, kW → MW for bus `Pd`/`Qd`). Any other statement is an error: skipping a
+//! statement would silently change the data.
+
+use std::collections::HashMap;
+
+use thiserror::Error;
+
+use super::{BranchRow, BusRow, BusType, Case, GenRow};
+
+/// A MATPOWER file could not be read; carries the file, the 1-based line and what is wrong.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[error("{file}{}: {kind}", line.map(|l| format!(":{l}")).unwrap_or_default())]
+pub struct ParseError {
+    /// The file (or `<embedded>/NAME.m`).
+    pub file: String,
+    /// 1-based line of the offending text, when the problem has one.
+    pub line: Option<usize>,
+    /// What is wrong.
+    pub kind: ParseErrorKind,
+}
+
+/// The kinds of [`ParseError`].
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum ParseErrorKind {
+    /// A statement that is none of the recognised forms.
+    #[error("unrecognised statement `{0}` (only mpc.version, mpc.baseMVA, the bus/gen/branch/gencost matrices and MATPOWER's unit-conversion statements are understood)")]
+    UnrecognisedStatement(String),
+    /// A matrix block opened on this line never closes with `]`.
+    #[error("matrix `mpc.{0}` opened here is never closed with `]`")]
+    UnclosedMatrix(String),
+    /// A matrix row has the wrong number of columns.
+    #[error("row of `mpc.{field}` has {found} columns, expected {expected}")]
+    ColumnCount {
+        /// The matrix.
+        field: String,
+        /// Columns required (the minimum, or the width of the block's first row).
+        expected: usize,
+        /// Columns found.
+        found: usize,
+    },
+    /// A token inside a matrix is not a number.
+    #[error("`{token}` in `mpc.{field}` is not a number")]
+    BadNumber {
+        /// The matrix.
+        field: String,
+        /// The offending token.
+        token: String,
+    },
+    /// A cell holds a value its column does not allow.
+    #[error("`mpc.{field}` column {column} ({name}) has invalid value {value}")]
+    BadValue {
+        /// The matrix.
+        field: String,
+        /// 1-based column.
+        column: usize,
+        /// Column name.
+        name: &'static str,
+        /// The value.
+        value: f64,
+    },
+    /// Text after the closing `]` of a matrix.
+    #[error("unexpected text `{0}` after the closing `]`")]
+    TrailingText(String),
+    /// A required field is absent.
+    #[error("missing `mpc.{0}`")]
+    Missing(&'static str),
+    /// A field is assigned twice.
+    #[error("`mpc.{0}` is defined twice")]
+    Duplicate(String),
+    /// `mpc.version` other than `'2'`.
+    #[error("unsupported case format version `{0}` (only '2')")]
+    BadVersion(String),
+    /// A conversion statement uses a variable or matrix not defined before it.
+    #[error("`{0}` is used before it is defined")]
+    Undefined(String),
+    /// A bus number appears in two rows.
+    #[error("bus number {number} is defined twice (first on line {first_line})")]
+    DuplicateBus {
+        /// The bus number.
+        number: usize,
+        /// Line of its first definition.
+        first_line: usize,
+    },
+    /// A generator or branch names a bus that `mpc.bus` does not define.
+    #[error("`mpc.{field}` refers to bus {number}, which `mpc.bus` does not define")]
+    DanglingBus {
+        /// The matrix that refers to it.
+        field: &'static str,
+        /// The missing bus number.
+        number: usize,
+    },
+    /// No bus has type 3 (reference).
+    #[error("no slack bus: no row of `mpc.bus` has type 3")]
+    NoSlack,
+}
+
+/// MATPOWER's `idx_bus` output names, in order (1-based column constants for the first 13).
+const IDX_BUS: [&str; 21] = [
+    "PQ", "PV", "REF", "NONE", "BUS_I", "BUS_TYPE", "PD", "QD", "GS", "BS", "BUS_AREA", "VM", "VA",
+    "BASE_KV", "ZONE", "VMAX", "VMIN", "LAM_P", "LAM_Q", "MU_VMAX", "MU_VMIN",
+];
+/// MATPOWER's `idx_brch` output names, in order.
+const IDX_BRCH: [&str; 21] = [
+    "F_BUS",
+    "T_BUS",
+    "BR_R",
+    "BR_X",
+    "BR_B",
+    "RATE_A",
+    "RATE_B",
+    "RATE_C",
+    "TAP",
+    "SHIFT",
+    "BR_STATUS",
+    "PF",
+    "QF",
+    "PT",
+    "QT",
+    "MU_SF",
+    "MU_ST",
+    "ANGMIN",
+    "ANGMAX",
+    "MU_ANGMIN",
+    "MU_ANGMAX",
+];
+
+/// Minimum widths of the matrices (MATPOWER's required columns).
+const MIN_COLUMNS: [(&str, usize); 4] = [("bus", 13), ("gen", 10), ("branch", 11), ("gencost", 4)];
+
+/// A matrix block as read: rows of numbers with the line of each row.
+#[derive(Debug, Default)]
+struct Matrix {
+    rows: Vec<Vec<f64>>,
+    lines: Vec<usize>,
+}
+
+/// What the reader has seen so far.
+#[derive(Default)]
+struct Reader {
+    file: String,
+    name: Option<String>,
+    base_mva: Option<f64>,
+    matrices: HashMap<String, Matrix>,
+    /// Variables defined by the conversion statements (Vbase, Sbase) and `idx_*` constants.
+    vars: HashMap<String, f64>,
+}
+
+/// Parses the text of a MATPOWER case file.
+///
+/// `file` names the source in error messages. Bus `Pd`/`Qd` end in MW/MVAr and branch
+/// `r`/`x` in p.u. on `baseMVA` exactly when the file's own statements say so.
+pub fn parse_matpower(text: &str, file: &str) -> Result<Case, ParseError> {
+    let mut reader = Reader {
+        file: file.to_string(),
+        ..Reader::default()
+    };
+    let lines = logical_lines(text);
+    let mut i = 0;
+    while i < lines.len() {
+        let (line_no, stmt) = (lines[i].0, lines[i].1.trim());
+        i += 1;
+        if stmt.is_empty() {
+            continue;
+        }
+        if let Some((field, rest)) = matrix_opening(stmt) {
+            i = reader.read_matrix(&lines, i, line_no, field, rest)?;
+        } else {
+            reader.statement(line_no, stmt)?;
+        }
+    }
+    reader.finish(file)
+}
+
+/// Splits text into (line number, code) with comments removed and `...` continuations
+/// joined onto the line where the statement starts.
+fn logical_lines(text: &str) -> Vec<(usize, String)> {
+    let mut out: Vec<(usize, String)> = Vec::new();
+    let mut continuing = false;
+    for (idx, raw) in text.lines().enumerate() {
+        let code = raw.split('%').next().unwrap_or("");
+        let (code, continues) = match code.trim_end().strip_suffix("...") {
+            Some(head) => (head.to_string(), true),
+            None => (code.to_string(), false),
+        };
+        match out.last_mut() {
+            Some(last) if continuing => {
+                last.1.push(' ');
+                last.1.push_str(&code);
+            }
+            _ => out.push((idx + 1, code)),
+        }
+        continuing = continues;
+    }
+    out
+}
+
+/// Recognises `mpc.FIELD = [rest`, returning FIELD and the text after `[`.
+fn matrix_opening(stmt: &str) -> Option<(&str, &str)> {
+    let rest = stmt.strip_prefix("mpc.")?;
+    let (lhs, rhs) = rest.split_once('=')?;
+    let field = lhs.trim();
+    if field.is_empty() || !field.chars().all(|c| c.is_ascii_alphanumeric() || c == '_') {
+        return None;
+    }
+    let rhs = rhs.trim_start().strip_prefix('[')?;
+    Some((field, rhs))
+}
+
+impl Reader {
+    fn err(&self, line: Option<usize>, kind: ParseErrorKind) -> ParseError {
+        ParseError {
+            file: self.file.clone(),
+            line,
+            kind,
+        }
+    }
+
+    /// Reads a matrix block whose opening line is `open_line`; returns the index of the
+    /// next logical line after the block.
+    fn read_matrix(
+        &mut self,
+        lines: &[(usize, String)],
+        mut next: usize,
+        open_line: usize,
+        field: &str,
+        first: &str,
+    ) -> Result<usize, ParseError> {
+        let Some(&(_, min_cols)) = MIN_COLUMNS.iter().find(|(f, _)| *f == field) else {
+            return Err(self.err(
+                Some(open_line),
+                ParseErrorKind::UnrecognisedStatement(format!("mpc.{field} = [")),
+            ));
+        };
+        if self.matrices.contains_key(field) {
+            return Err(self.err(Some(open_line), ParseErrorKind::Duplicate(field.into())));
+        }
+        let mut matrix = Matrix::default();
+        let (mut line_no, mut text) = (open_line, first.to_string());
+        loop {
+            let (body, closed) = match text.split_once(']') {
+                Some((body, tail)) => {
+                    let tail = tail.trim();
+                    if !(tail.is_empty() || tail == ";") {
+                        return Err(
+                            self.err(Some(line_no), ParseErrorKind::TrailingText(tail.into()))
+                        );
+                    }
+                    (body.to_string(), true)
+                }
+                None => (text.clone(), false),
+            };
+            for row_text in body.split(';') {
+                let row = self.parse_row(line_no, field, row_text)?;
+                if !row.is_empty() {
+                    self.check_width(line_no, field, &matrix, min_cols, row.len())?;
+                    matrix.rows.push(row);
+                    matrix.lines.push(line_no);
+                }
+            }
+            if closed {
+                break;
+            }
+            let Some((l, t)) = lines.get(next) else {
+                return Err(self.err(
+                    Some(open_line),
+                    ParseErrorKind::UnclosedMatrix(field.into()),
+                ));
+            };
+            (line_no, text) = (*l, t.clone());
+            next += 1;
+        }
+        self.matrices.insert(field.to_string(), matrix);
+        Ok(next)
+    }
+
+    fn parse_row(&self, line: usize, field: &str, text: &str) -> Result<Vec<f64>, ParseError> {
+        text.split(|c: char| c.is_whitespace() || c == ',')
+            .filter(|t| !t.is_empty())
+            .map(|token| match token.parse::<f64>() {
+                Ok(v) if !v.is_nan() => Ok(v),
+                _ => Err(self.err(
+                    Some(line),
+                    ParseErrorKind::BadNumber {
+                        field: field.into(),
+                        token: token.into(),
+                    },
+                )),
+            })
+            .collect()
+    }
+
+    fn check_width(
+        &self,
+        line: usize,
+        field: &str,
+        matrix: &Matrix,
+        min_cols: usize,
+        found: usize,
+    ) -> Result<(), ParseError> {
+        let expected = matrix.rows.first().map_or(min_cols, Vec::len);
+        if found < min_cols || (!matrix.rows.is_empty() && found != expected) {
+            return Err(self.err(
+                Some(line),
+                ParseErrorKind::ColumnCount {
+                    field: field.into(),
+                    expected,
+                    found,
+                },
+            ));
+        }
+        Ok(())
+    }
+
+    /// Executes one non-matrix statement, or rejects it.
+    fn statement(&mut self, line: usize, stmt: &str) -> Result<(), ParseError> {
+        let compact: String = stmt.chars().filter(|c| !c.is_whitespace()).collect();
+        let compact = compact.strip_suffix(';').unwrap_or(&compact).to_string();
+        let unrecognised = || {
+            self.err(
+                Some(line),
+                ParseErrorKind::UnrecognisedStatement(stmt.into()),
+            )
+        };
+
+        if let Some(name) = stmt.strip_prefix("function") {
+            let name = name.split('=').nth(1).unwrap_or("").trim();
+            self.name = Some(name.to_string()).filter(|n| !n.is_empty());
+            return Ok(());
+        }
+        if let Some(v) = compact.strip_prefix("mpc.version=") {
+            let v = v.trim_matches(|c| c == '\'' || c == '"');
+            return if v == "2" {
+                Ok(())
+            } else {
+                Err(self.err(Some(line), ParseErrorKind::BadVersion(v.into())))
+            };
+        }
+        if let Some(v) = compact.strip_prefix("mpc.baseMVA=") {
+            if self.base_mva.is_some() {
+                return Err(self.err(Some(line), ParseErrorKind::Duplicate("baseMVA".into())));
+            }
+            return match v.parse::<f64>() {
+                Ok(x) if x.is_finite() && x > 0.0 => {
+                    self.base_mva = Some(x);
+                    Ok(())
+                }
+                _ => Err(self.err(
+                    Some(line),
+                    ParseErrorKind::BadNumber {
+                        field: "baseMVA".into(),
+                        token: v.into(),
+                    },
+                )),
+            };
+        }
+        if let Some(lhs) = compact.strip_prefix('[') {
+            let (names, func) = lhs.split_once("]=").ok_or_else(unrecognised)?;
+            let canon: &[&str] = match func {
+                "idx_bus" => &IDX_BUS,
+                "idx_brch" => &IDX_BRCH,
+                _ => return Err(unrecognised()),
+            };
+            let names: Vec<&str> = names.split(',').collect();
+            if names.len() > canon.len() || names.iter().zip(canon).any(|(a, b)| a != b) {
+                return Err(unrecognised());
+            }
+            for (col, name) in names.iter().enumerate() {
+                self.vars.insert((*name).to_string(), idx_value(canon, col));
+            }
+            return Ok(());
+        }
+        match compact.as_str() {
+            "Vbase=mpc.bus(1,BASE_KV)*1e3" => {
+                let col = self.column("BASE_KV")?;
+                let bus = self.matrix(line, "bus")?;
+                let kv = bus.rows[0][col];
+                self.vars.insert("Vbase".into(), kv * 1e3);
+                Ok(())
+            }
+            "Sbase=mpc.baseMVA*1e6" => {
+                let base = self.base_mva.ok_or_else(|| {
+                    self.err(Some(line), ParseErrorKind::Undefined("mpc.baseMVA".into()))
+                })?;
+                self.vars.insert("Sbase".into(), base * 1e6);
+                Ok(())
+            }
+            "mpc.branch(:,[BR_RBR_X])=mpc.branch(:,[BR_RBR_X])/(Vbase^2/Sbase)"
+            | "mpc.branch(:,[BR_R,BR_X])=mpc.branch(:,[BR_R,BR_X])/(Vbase^2/Sbase)" => {
+                let zbase = self.var(line, "Vbase")?.powi(2) / self.var(line, "Sbase")?;
+                let cols = [self.column("BR_R")?, self.column("BR_X")?];
+                self.scale_columns(line, "branch", &cols, 1.0 / zbase)
+            }
+            "mpc.bus(:,[PDQD])=mpc.bus(:,[PDQD])/1e3"
+            | "mpc.bus(:,[PD,QD])=mpc.bus(:,[PD,QD])/1e3" => {
+                let cols = [self.column("PD")?, self.column("QD")?];
+                self.scale_columns(line, "bus", &cols, 1e-3)
+            }
+            _ => Err(unrecognised()),
+        }
+    }
+
+    /// 0-based column of a MATPOWER column constant defined by an `idx_*` statement.
+    fn column(&self, name: &str) -> Result<usize, ParseError> {
+        self.vars
+            .get(name)
+            .map(|&c| c as usize - 1)
+            .ok_or_else(|| self.err(None, ParseErrorKind::Undefined(name.into())))
+    }
+
+    fn var(&self, line: usize, name: &str) -> Result<f64, ParseError> {
+        self.vars
+            .get(name)
+            .copied()
+            .ok_or_else(|| self.err(Some(line), ParseErrorKind::Undefined(name.into())))
+    }
+
+    fn matrix(&self, line: usize, field: &str) -> Result<&Matrix, ParseError> {
+        self.matrices
+            .get(field)
+            .filter(|m| !m.rows.is_empty())
+            .ok_or_else(|| {
+                self.err(
+                    Some(line),
+                    ParseErrorKind::Undefined(format!("mpc.{field}")),
+                )
+            })
+    }
+
+    fn scale_columns(
+        &mut self,
+        line: usize,
+        field: &str,
+        cols: &[usize],
+        factor: f64,
+    ) -> Result<(), ParseError> {
+        self.matrix(line, field)?;
+        let m = self.matrices.get_mut(field).expect("checked above");
+        for row in &mut m.rows {
+            for &c in cols {
+                row[c] *= factor;
+            }
+        }
+        Ok(())
+    }
+
+    /// Turns the raw matrices into a typed, cross-checked [`Case`].
+    fn finish(mut self, file: &str) -> Result<Case, ParseError> {
+        let base_mva = self
+            .base_mva
+            .ok_or_else(|| self.err(None, ParseErrorKind::Missing("baseMVA")))?;
+        let bus_m = self.take("bus")?;
+        let branch_m = self.take("branch")?;
+        let gen_m = self.matrices.remove("gen").unwrap_or_default();
+        let gencost = self.matrices.remove("gencost").unwrap_or_default().rows;
+
+        let bus = bus_m
+            .rows
+            .iter()
+            .zip(&bus_m.lines)
+            .map(|(r, &line)| self.bus_row(r, line))
+            .collect::<Result<Vec<_>, _>>()?;
+        let mut first_line: HashMap<usize, usize> = HashMap::new();
+        for b in &bus {
+            if let Some(&first) = first_line.get(&b.number) {
+                return Err(self.err(
+                    Some(b.line),
+                    ParseErrorKind::DuplicateBus {
+                        number: b.number,
+                        first_line: first,
+                    },
+                ));
+            }
+            first_line.insert(b.number, b.line);
+        }
+        if !bus.iter().any(|b| b.kind == BusType::Ref) {
+            return Err(self.err(bus_m.lines.first().copied(), ParseErrorKind::NoSlack));
+        }
+        let known = |field: &'static str, number: usize, line: usize| {
+            if first_line.contains_key(&number) {
+                Ok(())
+            } else {
+                Err(self.err(Some(line), ParseErrorKind::DanglingBus { field, number }))
+            }
+        };
+        let mut gen = Vec::with_capacity(gen_m.rows.len());
+        for (r, &line) in gen_m.rows.iter().zip(&gen_m.lines) {
+            let g = self.gen_row(r, line)?;
+            known("gen", g.bus, line)?;
+            gen.push(g);
+        }
+        let mut branch = Vec::with_capacity(branch_m.rows.len());
+        for (r, &line) in branch_m.rows.iter().zip(&branch_m.lines) {
+            let br = self.branch_row(r, line)?;
+            known("branch", br.from, line)?;
+            known("branch", br.to, line)?;
+            branch.push(br);
+        }
+        let name = self.name.take().unwrap_or_else(|| {
+            std::path::Path::new(file)
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| file.to_string())
+        });
+        Ok(Case {
+            name,
+            source: file.to_string(),
+            base_mva,
+            bus,
+            gen,
+            branch,
+            gencost,
+        })
+    }
+
+    fn take(&mut self, field: &'static str) -> Result<Matrix, ParseError> {
+        match self.matrices.remove(field) {
+            Some(m) if !m.rows.is_empty() => Ok(m),
+            _ => Err(self.err(None, ParseErrorKind::Missing(field))),
+        }
+    }
+
+    fn bad(
+        &self,
+        line: usize,
+        field: &str,
+        column: usize,
+        name: &'static str,
+        value: f64,
+    ) -> ParseError {
+        self.err(
+            Some(line),
+            ParseErrorKind::BadValue {
+                field: field.into(),
+                column,
+                name,
+                value,
+            },
+        )
+    }
+
+    /// A positive integer bus number from a 0-based column.
+    fn bus_number(
+        &self,
+        r: &[f64],
+        line: usize,
+        field: &str,
+        col: usize,
+        name: &'static str,
+    ) -> Result<usize, ParseError> {
+        let v = r[col];
+        if v >= 1.0 && v.fract() == 0.0 && v.is_finite() {
+            Ok(v as usize)
+        } else {
+            Err(self.bad(line, field, col + 1, name, v))
+        }
+    }
+
+    fn bus_row(&self, r: &[f64], line: usize) -> Result<BusRow, ParseError> {
+        let kind = match r[1] {
+            1.0 => BusType::Pq,
+            2.0 => BusType::Pv,
+            3.0 => BusType::Ref,
+            4.0 => BusType::Isolated,
+            v => return Err(self.bad(line, "bus", 2, "BUS_TYPE", v)),
+        };
+        for (col, name) in [
+            (2, "PD"),
+            (3, "QD"),
+            (4, "GS"),
+            (5, "BS"),
+            (7, "VM"),
+            (8, "VA"),
+            (9, "BASE_KV"),
+        ] {
+            if !r[col].is_finite() {
+                return Err(self.bad(line, "bus", col + 1, name, r[col]));
+            }
+        }
+        if r[7] <= 0.0 {
+            return Err(self.bad(line, "bus", 8, "VM", r[7]));
+        }
+        Ok(BusRow {
+            number: self.bus_number(r, line, "bus", 0, "BUS_I")?,
+            kind,
+            pd_mw: r[2],
+            qd_mvar: r[3],
+            gs_mw: r[4],
+            bs_mvar: r[5],
+            vm_pu: r[7],
+            va_deg: r[8],
+            base_kv: r[9],
+            vmax_pu: r[11],
+            vmin_pu: r[12],
+            line,
+        })
+    }
+
+    fn gen_row(&self, r: &[f64], line: usize) -> Result<GenRow, ParseError> {
+        for (col, name) in [(1, "PG"), (2, "QG"), (5, "VG")] {
+            if !r[col].is_finite() {
+                return Err(self.bad(line, "gen", col + 1, name, r[col]));
+            }
+        }
+        if r[5] <= 0.0 {
+            return Err(self.bad(line, "gen", 6, "VG", r[5]));
+        }
+        Ok(GenRow {
+            bus: self.bus_number(r, line, "gen", 0, "GEN_BUS")?,
+            pg_mw: r[1],
+            qg_mvar: r[2],
+            qmax_mvar: r[3],
+            qmin_mvar: r[4],
+            vg_pu: r[5],
+            in_service: r[7] > 0.0,
+            pmax_mw: r[8],
+            pmin_mw: r[9],
+            line,
+        })
+    }
+
+    fn branch_row(&self, r: &[f64], line: usize) -> Result<BranchRow, ParseError> {
+        for (col, name) in [
+            (2, "BR_R"),
+            (3, "BR_X"),
+            (4, "BR_B"),
+            (8, "TAP"),
+            (9, "SHIFT"),
+        ] {
+            if !r[col].is_finite() {
+                return Err(self.bad(line, "branch", col + 1, name, r[col]));
+            }
+        }
+        if r[2] == 0.0 && r[3] == 0.0 {
+            return Err(self.bad(line, "branch", 4, "BR_X", r[3]));
+        }
+        if r[8] < 0.0 {
+            return Err(self.bad(line, "branch", 9, "TAP", r[8]));
+        }
+        Ok(BranchRow {
+            from: self.bus_number(r, line, "branch", 0, "F_BUS")?,
+            to: self.bus_number(r, line, "branch", 1, "T_BUS")?,
+            r_pu: r[2],
+            x_pu: r[3],
+            b_pu: r[4],
+            rate_a_mva: r[5],
+            ratio: if r[8] == 0.0 { 1.0 } else { r[8] },
+            shift_deg: r[9],
+            in_service: r[10] > 0.0,
+            line,
+        })
+    }
+}
+
+/// The value MATPOWER's `idx_bus`/`idx_brch` gives the `col`-th output: bus types for the
+/// first four outputs of `idx_bus` (PQ=1, PV=2, REF=3, NONE=4), 1-based column numbers
+/// for the rest.
+fn idx_value(canon: &[&str], col: usize) -> f64 {
+    if canon[0] == "PQ" {
+        if col < 4 {
+            (col + 1) as f64
+        } else {
+            (col - 3) as f64
+        }
+    } else {
+        (col + 1) as f64
+    }
+}

@@ -1,0 +1,316 @@
+//! AC power flow by Newton-Raphson (polar form) on a sparse Jacobian factorised with faer.
+//!
+//! [`PowerFlow::new`] builds the admittance matrix, the Jacobian pattern and its symbolic
+//! LU once per network; [`PowerFlow::solve`] then warm-starts from the last converged
+//! solution, and [`PowerFlow::solve_cold`] starts from the case's initial point. Every
+//! quantity is per unit on the case base (`base_mva`); angles in radians.
+
+mod newton;
+mod ybus;
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::network::{BusKind, Network};
+pub use ybus::{Ybus, C64};
+
+/// Newton-Raphson settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PfOptions {
+    /// Convergence when `‖ΔP_pvpq, ΔQ_pq‖∞` falls below this, p.u. on `base_mva`.
+    pub tolerance_pu: f64,
+    /// Newton updates allowed before giving up.
+    pub max_iterations: usize,
+}
+
+impl Default for PfOptions {
+    fn default() -> Self {
+        PfOptions {
+            tolerance_pu: 1e-8,
+            max_iterations: 20,
+        }
+    }
+}
+
+impl PfOptions {
+    /// Checks the settings.
+    pub fn validate(&self) -> Result<(), PfError> {
+        if !(self.tolerance_pu > 0.0 && self.tolerance_pu.is_finite()) {
+            return Err(PfError::Input(format!(
+                "tolerance_pu must be a positive number, got {}",
+                self.tolerance_pu
+            )));
+        }
+        if self.max_iterations == 0 {
+            return Err(PfError::Input("max_iterations must be at least 1".into()));
+        }
+        Ok(())
+    }
+}
+
+/// A power flow that did not produce a solution.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum PfError {
+    /// The mismatch did not fall below the tolerance.
+    #[error("power flow did not converge: mismatch {mismatch_pu:.3e} p.u. after {iterations} iterations")]
+    Diverged {
+        /// Newton updates made.
+        iterations: usize,
+        /// `‖F‖∞` reached, p.u.
+        mismatch_pu: f64,
+    },
+    /// The Jacobian could not be factorised (or its solve was not finite).
+    #[error("singular Jacobian at iteration {iteration} (mismatch {mismatch_pu:.3e} p.u.)")]
+    Singular {
+        /// Iteration at which it happened.
+        iteration: usize,
+        /// `‖F‖∞` at that point, p.u.
+        mismatch_pu: f64,
+    },
+    /// A voltage or mismatch became NaN or infinite.
+    #[error("non-finite voltage or mismatch at iteration {iteration}")]
+    NonFinite {
+        /// Iteration at which it happened.
+        iteration: usize,
+    },
+    /// Bad input: wrong lengths, non-finite injections, invalid options.
+    #[error("invalid power-flow input: {0}")]
+    Input(String),
+    /// The workspace could not be built.
+    #[error("power-flow setup failed: {0}")]
+    Setup(String),
+}
+
+/// Specified net bus injections (generation minus load), p.u., one per bus.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Injections {
+    /// Net active injection per bus, p.u.
+    pub p_pu: Vec<f64>,
+    /// Net reactive injection per bus, p.u.
+    pub q_pu: Vec<f64>,
+}
+
+impl Injections {
+    /// The case's own injections: in-service generators minus nominal loads.
+    pub fn nominal(net: &Network) -> Injections {
+        Injections::scaled_loads(net, &vec![1.0; net.n_bus()])
+    }
+
+    /// Generators minus loads, each bus's P and Q load multiplied by `multiplier[i]`.
+    pub fn scaled_loads(net: &Network, multiplier: &[f64]) -> Injections {
+        let n = net.n_bus();
+        let p = (0..n)
+            .map(|i| net.gen_p_pu[i] - net.load_p_pu[i] * multiplier[i])
+            .collect();
+        let q = (0..n)
+            .map(|i| net.gen_q_pu[i] - net.load_q_pu[i] * multiplier[i])
+            .collect();
+        Injections { p_pu: p, q_pu: q }
+    }
+}
+
+/// A converged AC power flow. Branch vectors follow `Network::branches` (zero for open
+/// branches).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PfSolution {
+    /// Voltage magnitude per bus, p.u.
+    pub vm_pu: Vec<f64>,
+    /// Voltage angle per bus, radians.
+    pub va_rad: Vec<f64>,
+    /// Net active injection `Re(V conj(Y V))` per bus, p.u. (slack included).
+    pub p_inj_pu: Vec<f64>,
+    /// Net reactive injection per bus, p.u.
+    pub q_inj_pu: Vec<f64>,
+    /// Active power entering each branch at its from end, p.u.
+    pub p_from_pu: Vec<f64>,
+    /// Reactive power entering each branch at its from end, p.u.
+    pub q_from_pu: Vec<f64>,
+    /// Active power entering each branch at its to end, p.u.
+    pub p_to_pu: Vec<f64>,
+    /// Reactive power entering each branch at its to end, p.u.
+    pub q_to_pu: Vec<f64>,
+    /// Series active loss `|I_s|² r` of each branch, p.u.
+    pub p_loss_branch_pu: Vec<f64>,
+    /// Series reactive loss `|I_s|² x` of each branch, p.u.
+    pub q_loss_branch_pu: Vec<f64>,
+    /// Total series active loss, p.u.
+    pub p_loss_pu: f64,
+    /// Total series reactive loss, p.u.
+    pub q_loss_pu: f64,
+    /// Newton updates made.
+    pub iterations: usize,
+    /// `‖F‖∞` at the solution, p.u.
+    pub mismatch_pu: f64,
+}
+
+impl PfSolution {
+    /// Lowest voltage and its dense bus index.
+    pub fn vmin(&self) -> (f64, usize) {
+        extreme(&self.vm_pu, |a, b| a < b)
+    }
+
+    /// Highest voltage and its dense bus index.
+    pub fn vmax(&self) -> (f64, usize) {
+        extreme(&self.vm_pu, |a, b| a > b)
+    }
+
+    /// Sum over buses of the band violation `max(V − hi, 0) + max(lo − V, 0)`, p.u.
+    pub fn voltage_violation(&self, lo: f64, hi: f64) -> f64 {
+        self.vm_pu
+            .iter()
+            .map(|&v| (v - hi).max(0.0) + (lo - v).max(0.0))
+            .sum()
+    }
+}
+
+fn extreme(v: &[f64], better: impl Fn(f64, f64) -> bool) -> (f64, usize) {
+    let mut best = (v[0], 0);
+    for (i, &x) in v.iter().enumerate().skip(1) {
+        if better(x, best.0) {
+            best = (x, i);
+        }
+    }
+    best
+}
+
+/// A Newton-Raphson power flow bound to one network, keeping its symbolic factorisation
+/// and its last solution (the warm start).
+pub struct PowerFlow {
+    newton: newton::Newton,
+    net: Network,
+    vm: Vec<f64>,
+    va: Vec<f64>,
+    s_spec: Vec<C64>,
+}
+
+impl PowerFlow {
+    /// Builds the workspace for `net`; the first solve starts from the case's initial point.
+    pub fn new(net: &Network) -> Result<PowerFlow, PfError> {
+        let newton = newton::Newton::new(net)?;
+        let n = net.n_bus();
+        let mut pf = PowerFlow {
+            newton,
+            net: net.clone(),
+            vm: vec![1.0; n],
+            va: vec![0.0; n],
+            s_spec: vec![C64::new(0.0, 0.0); n],
+        };
+        pf.reset();
+        Ok(pf)
+    }
+
+    /// The network this power flow solves.
+    pub fn network(&self) -> &Network {
+        &self.net
+    }
+
+    /// Forgets the warm start: the next solve starts from the case's initial point
+    /// (`Vm` of the bus table, `Vg` at generator buses, all angles at the slack angle).
+    pub fn reset(&mut self) {
+        self.vm.copy_from_slice(&self.net.vm_setpoint_pu);
+        self.va.fill(self.net.slack_va_rad);
+    }
+
+    /// Solves from the case's initial point.
+    pub fn solve_cold(
+        &mut self,
+        inj: &Injections,
+        opts: &PfOptions,
+    ) -> Result<PfSolution, PfError> {
+        self.reset();
+        self.solve(inj, opts)
+    }
+
+    /// Solves warm-started from the last converged solution. On failure the previous
+    /// solution stays the warm start.
+    pub fn solve(&mut self, inj: &Injections, opts: &PfOptions) -> Result<PfSolution, PfError> {
+        opts.validate()?;
+        let n = self.net.n_bus();
+        if inj.p_pu.len() != n || inj.q_pu.len() != n {
+            return Err(PfError::Input(format!(
+                "injections have {} P and {} Q values, the network has {n} buses",
+                inj.p_pu.len(),
+                inj.q_pu.len()
+            )));
+        }
+        if let Some(i) = (0..n).find(|&i| !(inj.p_pu[i].is_finite() && inj.q_pu[i].is_finite())) {
+            return Err(PfError::Input(format!(
+                "non-finite injection at bus {}: P = {}, Q = {}",
+                self.net.bus_numbers[i], inj.p_pu[i], inj.q_pu[i]
+            )));
+        }
+        for (s, (&p, &q)) in self.s_spec.iter_mut().zip(inj.p_pu.iter().zip(&inj.q_pu)) {
+            *s = C64::new(p, q);
+        }
+        let (mut vm, mut va) = (self.vm.clone(), self.va.clone());
+        for i in 0..n {
+            if self.net.kinds[i] != BusKind::Pq {
+                vm[i] = self.net.vm_setpoint_pu[i];
+            }
+        }
+        let done = self.newton.run(
+            &mut vm,
+            &mut va,
+            &self.s_spec,
+            opts.tolerance_pu,
+            opts.max_iterations,
+        )?;
+        self.vm.copy_from_slice(&vm);
+        self.va.copy_from_slice(&va);
+        Ok(self.solution(vm, va, done.iterations, done.mismatch_pu))
+    }
+
+    /// Assembles the result at the converged point held by the Newton workspace.
+    fn solution(
+        &self,
+        vm: Vec<f64>,
+        va: Vec<f64>,
+        iterations: usize,
+        mismatch_pu: f64,
+    ) -> PfSolution {
+        let (v, current) = self.newton.voltages_and_currents();
+        let s_inj: Vec<C64> = v.iter().zip(current).map(|(v, i)| v * i.conj()).collect();
+        let m = self.net.branches.len();
+        let mut sol = PfSolution {
+            vm_pu: vm,
+            va_rad: va,
+            p_inj_pu: s_inj.iter().map(|s| s.re).collect(),
+            q_inj_pu: s_inj.iter().map(|s| s.im).collect(),
+            p_from_pu: vec![0.0; m],
+            q_from_pu: vec![0.0; m],
+            p_to_pu: vec![0.0; m],
+            q_to_pu: vec![0.0; m],
+            p_loss_branch_pu: vec![0.0; m],
+            q_loss_branch_pu: vec![0.0; m],
+            p_loss_pu: 0.0,
+            q_loss_pu: 0.0,
+            iterations,
+            mismatch_pu,
+        };
+        for (k, br) in self
+            .net
+            .branches
+            .iter()
+            .enumerate()
+            .filter(|(_, b)| b.in_service)
+        {
+            let (ys, t) = ybus::branch_series(br.r_pu, br.x_pu, br.ratio, br.shift_rad);
+            let ych = C64::new(0.0, br.b_pu / 2.0);
+            let (vf, vt) = (v[br.from], v[br.to]);
+            let i_f = (ys + ych) / t.norm_sqr() * vf - ys / t.conj() * vt;
+            let i_t = -ys / t * vf + (ys + ych) * vt;
+            let (sf, st) = (vf * i_f.conj(), vt * i_t.conj());
+            let loss = (vf / t - vt).norm_sqr() * ys.conj();
+            sol.p_from_pu[k] = sf.re;
+            sol.q_from_pu[k] = sf.im;
+            sol.p_to_pu[k] = st.re;
+            sol.q_to_pu[k] = st.im;
+            sol.p_loss_branch_pu[k] = loss.re;
+            sol.q_loss_branch_pu[k] = loss.im;
+            sol.p_loss_pu += loss.re;
+            sol.q_loss_pu += loss.im;
+        }
+        sol
+    }
+}
