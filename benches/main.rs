@@ -2,6 +2,8 @@
 
 use criterion::criterion_main;
 
+mod opf;
+mod pf;
 mod sac;
 
-criterion_main!(sac::benches);
+criterion_main!(pf::benches, opf::benches, sac::benches);

@@ -1,3 +1,5 @@
 //! The one integration-test binary of the workspace: a module per topic.
 
 mod framework;
+mod opf;
+mod pf;

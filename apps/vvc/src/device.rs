@@ -1,0 +1,1 @@
+//! Controllable devices (IB-ERs and SVGs): placement and reactive-power bounds.

@@ -1,0 +1,1 @@
+//! The model-based OPF base policy (DistFlow SOCP solved by clarabel).

@@ -1,0 +1,6 @@
+//! Power-flow benches.
+use criterion::{criterion_group, Criterion};
+
+fn placeholder(_c: &mut Criterion) {}
+
+criterion_group!(benches, placeholder);
