@@ -5,8 +5,8 @@
 //! * [`case`] — MATPOWER `.m` case files (strict parser, embedded feeders);
 //! * [`network`] — the validated per-unit network model and its radial tree;
 //! * [`pf`] — AC power flow by Newton-Raphson on a sparse faer LU;
- * [`device`] — the controllable IB-ERs and SVGs;
- * [`opf`] — the model-based base policies MBO and AMBO (DistFlow SOCP, clarabel).
+//! * [`device`] — the controllable IB-ERs and SVGs;
+//! * [`opf`] — the model-based base policies MBO and AMBO (DistFlow SOCP, clarabel).
 //!
 //! Power-system quantities are `f64`, per unit on the case's `baseMVA` unless a field
 //! name says otherwise (`_mw`, `_kw`, `_deg`).
