@@ -1,6 +1,6 @@
 //! # vvc — inverter-based Volt-Var control with residual deep RL
 //!
-//! The application crate of the workspace, built on the generic [`rdrl`] framework:
+//! The application crate of the workspace, built on the generic `rdrl` framework:
 //!
 //! * [`case`] — MATPOWER `.m` case files (strict parser, embedded feeders);
 //! * [`network`] — the validated per-unit network model and its radial tree;
