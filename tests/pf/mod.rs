@@ -1,1 +1,6 @@
-//! Power-flow and parser tests.
+//! Parser, network and power-flow tests.
+
+mod invariants;
+mod network;
+mod parser;
+mod reference;

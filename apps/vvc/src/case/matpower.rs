@@ -136,6 +136,8 @@ const MIN_COLUMNS: [(&str, usize); 4] = [("bus", 13), ("gen", 10), ("branch", 11
 /// A matrix block as read: rows of numbers with the line of each row.
 #[derive(Debug, Default)]
 struct Matrix {
+    /// Line of `mpc.FIELD = [`.
+    open_line: usize,
     rows: Vec<Vec<f64>>,
     lines: Vec<usize>,
 }
@@ -240,7 +242,10 @@ impl Reader {
         if self.matrices.contains_key(field) {
             return Err(self.err(Some(open_line), ParseErrorKind::Duplicate(field.into())));
         }
-        let mut matrix = Matrix::default();
+        let mut matrix = Matrix {
+            open_line,
+            ..Matrix::default()
+        };
         let (mut line_no, mut text) = (open_line, first.to_string());
         loop {
             let (body, closed) = match text.split_once(']') {
@@ -479,7 +484,7 @@ impl Reader {
             first_line.insert(b.number, b.line);
         }
         if !bus.iter().any(|b| b.kind == BusType::Ref) {
-            return Err(self.err(bus_m.lines.first().copied(), ParseErrorKind::NoSlack));
+            return Err(self.err(Some(bus_m.open_line), ParseErrorKind::NoSlack));
         }
         let known = |field: &'static str, number: usize, line: usize| {
             if first_line.contains_key(&number) {
