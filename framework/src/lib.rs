@@ -1,1 +1,63 @@
-//! placeholder
+//! # rdrl — residual deep reinforcement learning
+//!
+//! A generic framework for learning a *residual* policy on top of a deterministic base
+//! policy, free of any application (power-system) code.
+//!
+//! ## The residual stage
+//!
+//! Given an [`Environment`] with action box `A = [lo, hi] ⊂ ℝ^m` and a [`BasePolicy`]
+//! `π_b`, a stage with scale `λ ∈ (0, 1]` executes
+//!
+//! ```text
+//! a_b = π_b(s),   u ~ π_θ(· | s, a_b) ∈ (−1, 1)^m,
+//! a_e = clip(a_b + δ ⊙ u, lo, hi),   δ = λ (hi − lo) / 2.
+//! ```
+//!
+//! The replay buffer stores `(s, a_b, u, r_1..r_K, s', a_b', terminated)` — `u`, never the
+//! clipped action: clipping is part of the environment. With `π_b(s) = (lo + hi)/2` and
+//! `λ = 1` the stage is plain DRL over the whole box ([`ConstantBase::center`]).
+//!
+//! ## Boosting
+//!
+//! A trained stage in deterministic mode, `a_e = clip(a_b + δ ⊙ tanh(μ_θ(s, a_b)))`, is
+//! itself a [`BasePolicy`] ([`Residual`]); stage `k` learns on the executed action of
+//! stage `k − 1`, to any depth.
+//!
+//! ## Critics and SAC
+//!
+//! Rewards have `K` named components with weights, `r = Σ_k w_k r_k` ([`RewardSpec`]).
+//! The [`sac`] learner keeps one critic per component (optionally twins with the minimum,
+//! as in clipped double-Q) and maximises `Σ_k w_k min_j Q_{k,j}(s, a_b, u) − α log π(u|s,a_b)`.
+//! With `γ = 0` critics regress the immediate reward components (no target networks);
+//! with `γ > 0` targets bootstrap through Polyak-averaged target networks.
+//!
+//! Networks are runtime-shaped dfdx 0.13 tensors ([`nn`]); the training loop is
+//! [`train`]; toy environments with known optima are in [`toy`].
+
+pub mod buffer;
+pub mod checkpoint;
+pub mod critic;
+pub mod env;
+pub mod eval;
+pub mod learner;
+pub mod metrics;
+pub mod nn;
+pub mod policy;
+pub mod residual;
+pub mod sac;
+pub mod space;
+pub mod toy;
+pub mod trainer;
+
+pub use buffer::{Batch, ReplayBuffer, Transition};
+pub use checkpoint::{Checkpoint, CheckpointError};
+pub use critic::CriticSet;
+pub use env::{Environment, EpisodeStatus, RewardComponent, RewardSpec, Step};
+pub use eval::{evaluate_policy, EvalReport};
+pub use learner::{LearnError, Learner, UpdateStats};
+pub use metrics::{CsvMetrics, MemoryMetrics, MetricsSink, NullMetrics, StepRecord};
+pub use policy::{BasePolicy, ConstantBase, FnBase};
+pub use residual::{Residual, ResidualActor, ResidualError, ResidualMap, StageError};
+pub use sac::{GaussianActor, Sac, SacConfig, SacCritics};
+pub use space::{BoxSpace, SpaceError};
+pub use trainer::{train, TrainConfig, TrainError, TrainSummary};

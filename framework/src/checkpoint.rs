@@ -1,0 +1,202 @@
+//! Safetensors checkpoints of named `f32` tensors plus string metadata, written
+//! atomically (temporary file in the same directory, `fsync`, then `rename`).
+
+use std::collections::{BTreeMap, HashMap};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// Errors reading or writing a checkpoint.
+#[derive(Debug, thiserror::Error)]
+pub enum CheckpointError {
+    /// File system error.
+    #[error("checkpoint I/O error on {path}: {source}")]
+    Io {
+        /// The file involved.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// Safetensors encoding or decoding failed.
+    #[error("safetensors error: {0}")]
+    Format(String),
+    /// A tensor or metadata key is missing.
+    #[error("checkpoint is missing `{0}`")]
+    Missing(String),
+    /// A tensor or metadata value does not match what the loader expects.
+    #[error("checkpoint entry `{name}` is invalid: {reason}")]
+    Invalid {
+        /// The entry.
+        name: String,
+        /// What is wrong.
+        reason: String,
+    },
+}
+
+/// One named tensor, row-major `f32`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NamedTensor {
+    /// Key in the file (e.g. `"actor.layer0.weight"`).
+    pub name: String,
+    /// Shape; the product equals `data.len()`.
+    pub shape: Vec<usize>,
+    /// Row-major values.
+    pub data: Vec<f32>,
+}
+
+/// The content of a checkpoint file: tensors and string metadata.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Checkpoint {
+    /// Tensors, in insertion order.
+    pub tensors: Vec<NamedTensor>,
+    /// String metadata (sorted by key).
+    pub metadata: BTreeMap<String, String>,
+}
+
+impl Checkpoint {
+    /// Adds a tensor.
+    pub fn push(&mut self, name: impl Into<String>, shape: Vec<usize>, data: Vec<f32>) {
+        self.tensors.push(NamedTensor {
+            name: name.into(),
+            shape,
+            data,
+        });
+    }
+
+    /// Adds a metadata entry, serialised as JSON.
+    pub fn set_meta<T: serde::Serialize>(
+        &mut self,
+        key: &str,
+        value: &T,
+    ) -> Result<(), CheckpointError> {
+        let s = serde_json::to_string(value).map_err(|e| CheckpointError::Invalid {
+            name: key.into(),
+            reason: e.to_string(),
+        })?;
+        self.metadata.insert(key.into(), s);
+        Ok(())
+    }
+
+    /// Reads a JSON metadata entry.
+    pub fn meta<T: serde::de::DeserializeOwned>(&self, key: &str) -> Result<T, CheckpointError> {
+        let s = self
+            .metadata
+            .get(key)
+            .ok_or_else(|| CheckpointError::Missing(key.into()))?;
+        serde_json::from_str(s).map_err(|e| CheckpointError::Invalid {
+            name: key.into(),
+            reason: e.to_string(),
+        })
+    }
+
+    /// The tensor called `name`, checked to have `len` elements.
+    pub fn tensor(&self, name: &str, len: usize) -> Result<&NamedTensor, CheckpointError> {
+        let t = self
+            .tensors
+            .iter()
+            .find(|t| t.name == name)
+            .ok_or_else(|| CheckpointError::Missing(name.into()))?;
+        if t.data.len() != len {
+            return Err(CheckpointError::Invalid {
+                name: name.into(),
+                reason: format!("has {} elements, expected {len}", t.data.len()),
+            });
+        }
+        Ok(t)
+    }
+
+    /// Encodes to safetensors bytes.
+    pub fn to_bytes(&self) -> Result<Vec<u8>, CheckpointError> {
+        let bytes: Vec<Vec<u8>> = self
+            .tensors
+            .iter()
+            .map(|t| t.data.iter().flat_map(|x| x.to_le_bytes()).collect())
+            .collect();
+        let mut views = Vec::with_capacity(self.tensors.len());
+        for (t, b) in self.tensors.iter().zip(&bytes) {
+            let v =
+                safetensors::tensor::TensorView::new(safetensors::Dtype::F32, t.shape.clone(), b)
+                    .map_err(|e| CheckpointError::Format(e.to_string()))?;
+            views.push((t.name.clone(), v));
+        }
+        let meta: HashMap<String, String> = self.metadata.clone().into_iter().collect();
+        safetensors::tensor::serialize(views, &Some(meta))
+            .map_err(|e| CheckpointError::Format(e.to_string()))
+    }
+
+    /// Decodes safetensors bytes (only `f32` tensors are accepted).
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self, CheckpointError> {
+        let st = safetensors::SafeTensors::deserialize(bytes)
+            .map_err(|e| CheckpointError::Format(e.to_string()))?;
+        let (_, header) = safetensors::SafeTensors::read_metadata(bytes)
+            .map_err(|e| CheckpointError::Format(e.to_string()))?;
+        let mut out = Checkpoint::default();
+        if let Some(m) = header.metadata() {
+            out.metadata = m.clone().into_iter().collect();
+        }
+        let mut names: Vec<String> = st.names().into_iter().cloned().collect();
+        names.sort();
+        for name in names {
+            let v = st
+                .tensor(&name)
+                .map_err(|e| CheckpointError::Format(e.to_string()))?;
+            if v.dtype() != safetensors::Dtype::F32 {
+                return Err(CheckpointError::Invalid {
+                    name,
+                    reason: format!("dtype {:?}, expected F32", v.dtype()),
+                });
+            }
+            let data = v
+                .data()
+                .chunks_exact(4)
+                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                .collect();
+            out.push(name, v.shape().to_vec(), data);
+        }
+        Ok(out)
+    }
+
+    /// Writes atomically to `path`: a temporary sibling file is written and synced,
+    /// then renamed over `path`, so a crash never leaves a half-written checkpoint.
+    pub fn write(&self, path: impl AsRef<Path>) -> Result<(), CheckpointError> {
+        write_atomic(path.as_ref(), &self.to_bytes()?)
+    }
+
+    /// Reads a checkpoint file.
+    pub fn read(path: impl AsRef<Path>) -> Result<Self, CheckpointError> {
+        let path = path.as_ref();
+        let bytes = std::fs::read(path).map_err(|source| CheckpointError::Io {
+            path: path.into(),
+            source,
+        })?;
+        Self::from_bytes(&bytes)
+    }
+}
+
+/// Writes `bytes` to `path` atomically (temp file + `fsync` + `rename`).
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), CheckpointError> {
+    let io = |p: &Path| {
+        let p = p.to_path_buf();
+        move |source| CheckpointError::Io { path: p, source }
+    };
+    let file_name = path
+        .file_name()
+        .ok_or_else(|| CheckpointError::Invalid {
+            name: path.display().to_string(),
+            reason: "not a file path".into(),
+        })?
+        .to_string_lossy()
+        .into_owned();
+    let tmp = path.with_file_name(format!(".{file_name}.tmp{}", std::process::id()));
+    {
+        let mut f = std::fs::File::create(&tmp).map_err(io(&tmp))?;
+        f.write_all(bytes).map_err(io(&tmp))?;
+        f.sync_all().map_err(io(&tmp))?;
+    }
+    std::fs::rename(&tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        CheckpointError::Io {
+            path: path.into(),
+            source: e,
+        }
+    })
+}

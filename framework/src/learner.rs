@@ -1,0 +1,53 @@
+//! The learning half: an actor and a critic set updated from sampled batches.
+
+use crate::buffer::Batch;
+use crate::critic::CriticSet;
+use crate::nn::NnError;
+use crate::residual::ResidualActor;
+
+/// Errors of a learner update.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LearnError {
+    /// A loss, gradient or target was NaN or infinite; no weights were changed.
+    #[error("non-finite {0}; update refused, weights unchanged")]
+    NonFinite(&'static str),
+    /// The batch does not match the learner's dimensions.
+    #[error("batch does not match the learner: {0}")]
+    Batch(String),
+    /// A network error.
+    #[error(transparent)]
+    Nn(#[from] NnError),
+}
+
+/// Diagnostics of one update.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct UpdateStats {
+    /// Critic loss per reward component (mean over twins), `(1/B) Σ (Q − y)²`.
+    pub critic_loss: Vec<f64>,
+    /// Actor loss `(1/B) Σ [α log π − Σ_k w_k min_j Q_{k,j}]`.
+    pub actor_loss: f64,
+    /// Temperature `α` after the update.
+    pub alpha: f64,
+    /// Entropy estimate `−(1/B) Σ log π(u|x)`.
+    pub entropy: f64,
+}
+
+/// Something that learns a [`ResidualActor`] and a [`CriticSet`] from batches.
+pub trait Learner {
+    /// The actor type (acts during training and becomes the stage's actor).
+    type Actor: ResidualActor;
+    /// The critic set type.
+    type Critics: CriticSet;
+
+    /// The current actor.
+    fn actor(&self) -> &Self::Actor;
+
+    /// The current critics.
+    fn critics(&self) -> &Self::Critics;
+
+    /// Whether targets bootstrap (`γ > 0`), so batches need `(s', a_b')`.
+    fn bootstraps(&self) -> bool;
+
+    /// One gradient update from `batch`. On error no weights are changed.
+    fn update(&mut self, batch: &Batch) -> Result<UpdateStats, LearnError>;
+}

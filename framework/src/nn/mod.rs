@@ -1,0 +1,59 @@
+//! Runtime-shaped multilayer perceptrons on dfdx 0.13 tensors.
+//!
+//! dfdx 0.13 fixes layer widths at compile time; here every parameter is a runtime-shaped
+//! dfdx tensor, a whole MLP ensemble is one custom dfdx tape operation (forward and
+//! backward matmuls run on faer), and parameters are updated with dfdx's own Adam kernel
+//! ([`dfdx::tensor_ops::AdamConfig::try_update`]).
+//!
+//! An *ensemble* is `N` independent MLPs of the same shape evaluated on the same input,
+//! `y = [f_1(x), …, f_N(x)]`, with `f_n(x) = W_{n,L} σ(… σ(W_{n,1} x + b_{n,1}) …) + b_{n,L}`
+//! and `σ = ReLU`. The first layers of all nets share one matmul (this fuses twin and
+//! multi-component critics).
+
+mod adam;
+mod kernels;
+mod trainable;
+mod weights;
+
+pub use adam::Adam;
+pub use trainable::{GradMode, TrainableMlp};
+pub use weights::{MlpShape, MlpWeights, Workspace};
+
+/// The tensor type flowing through the networks: `(batch, features)`, `f32`, CPU.
+pub type Mat<T = dfdx::tensor::NoneTape> =
+    dfdx::tensor::Tensor<(usize, usize), f32, dfdx::tensor::Cpu, T>;
+
+/// Errors of the neural-network layer.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum NnError {
+    /// An input does not have the expected length.
+    #[error("{what}: expected length {expected}, got {got}")]
+    Dimension {
+        /// Which input.
+        what: &'static str,
+        /// Expected length.
+        expected: usize,
+        /// Actual length.
+        got: usize,
+    },
+    /// A shape is invalid (zero width, no nets, …).
+    #[error("invalid network shape: {0}")]
+    Shape(String),
+    /// A NaN or infinity appeared.
+    #[error("non-finite value in {0}")]
+    NonFinite(&'static str),
+    /// The dfdx backend failed (allocation).
+    #[error("dfdx backend error: {0}")]
+    Backend(String),
+}
+
+impl From<dfdx::tensor::CpuError> for NnError {
+    fn from(e: dfdx::tensor::CpuError) -> Self {
+        NnError::Backend(format!("{e:?}"))
+    }
+}
+
+/// Whether every value is finite.
+pub(crate) fn all_finite(v: &[f32]) -> bool {
+    v.iter().all(|x| x.is_finite())
+}

@@ -1,0 +1,274 @@
+//! Residual actors, the residual map `a_e = clip(a_b + δ ⊙ u)`, and residual stages
+//! that compose into boosting stacks.
+
+use crate::checkpoint::{Checkpoint, CheckpointError};
+use crate::nn::NnError;
+use crate::policy::BasePolicy;
+use crate::space::{BoxSpace, SpaceError};
+use rand::rngs::StdRng;
+use std::path::Path;
+
+/// A stochastic tanh-Gaussian policy over `u ∈ (−1, 1)^m` given the input `x = (s, a_b)`:
+/// `u = tanh(μ(x) + σ(x) ⊙ ξ)`, `ξ ~ N(0, I)`, with deterministic mode `u = tanh(μ(x))`.
+pub trait ResidualActor {
+    /// Input length `n + m` (observation plus base action).
+    fn input_dim(&self) -> usize;
+
+    /// Residual dimension `m`.
+    fn action_dim(&self) -> usize;
+
+    /// Samples `u` into `u` and returns `log π(u | x)` (with the tanh correction).
+    fn sample(&self, input: &[f32], rng: &mut StdRng, u: &mut [f32]) -> Result<f32, NnError>;
+
+    /// Writes the deterministic mode `tanh(μ(x))` into `u`.
+    fn mode(&self, input: &[f32], u: &mut [f32]) -> Result<(), NnError>;
+}
+
+/// An actor that can be stored in and restored from a [`Checkpoint`].
+pub trait PersistActor: ResidualActor + Sized {
+    /// Writes the actor under `prefix`.
+    fn save_into(&self, prefix: &str, ckpt: &mut Checkpoint) -> Result<(), CheckpointError>;
+    /// Reads an actor written by [`Self::save_into`].
+    fn load_from(prefix: &str, ckpt: &Checkpoint) -> Result<Self, CheckpointError>;
+}
+
+/// Errors of the residual map.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ResidualError {
+    /// `λ ∉ (0, 1]`.
+    #[error("residual scale lambda = {0} must lie in (0, 1]")]
+    Lambda(f32),
+    /// A vector has the wrong length.
+    #[error(transparent)]
+    Space(#[from] SpaceError),
+    /// `u` is not finite or outside `[−1, 1]`.
+    #[error("residual action u[{index}] = {value} is not in [-1, 1]")]
+    ResidualOutOfRange {
+        /// Coordinate.
+        index: usize,
+        /// Value.
+        value: f32,
+    },
+    /// The base action is not finite.
+    #[error("base action is not finite")]
+    NonFiniteBase,
+}
+
+/// The residual map of one stage: `a_e = clip(a_b + δ ⊙ u, lo, hi)`,
+/// `δ = λ (hi − lo) / 2`, `λ ∈ (0, 1]`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ResidualMap {
+    space: BoxSpace,
+    lambda: f32,
+    delta: Vec<f32>,
+}
+
+impl ResidualMap {
+    /// Builds the map, validating `0 < λ ≤ 1`.
+    pub fn new(space: BoxSpace, lambda: f32) -> Result<Self, ResidualError> {
+        if !(lambda > 0.0 && lambda <= 1.0) {
+            return Err(ResidualError::Lambda(lambda));
+        }
+        let delta = space.half_width().iter().map(|h| lambda * h).collect();
+        Ok(Self {
+            space,
+            lambda,
+            delta,
+        })
+    }
+
+    /// The action box.
+    pub fn space(&self) -> &BoxSpace {
+        &self.space
+    }
+
+    /// `λ`.
+    pub fn lambda(&self) -> f32 {
+        self.lambda
+    }
+
+    /// `δ = λ (hi − lo) / 2`.
+    pub fn delta(&self) -> &[f32] {
+        &self.delta
+    }
+
+    /// `out = clip(base + δ ⊙ u, lo, hi)`; `u` must be finite in `[−1, 1]`.
+    pub fn apply(&self, base: &[f32], u: &[f32], out: &mut [f32]) -> Result<(), ResidualError> {
+        self.space.check_dim(base)?;
+        self.space.check_dim(u)?;
+        self.space.check_dim(out)?;
+        if !base.iter().all(|x| x.is_finite()) {
+            return Err(ResidualError::NonFiniteBase);
+        }
+        for (index, &value) in u.iter().enumerate() {
+            if !(-1.0..=1.0).contains(&value) {
+                return Err(ResidualError::ResidualOutOfRange { index, value });
+            }
+        }
+        let (lo, hi) = (self.space.lo(), self.space.hi());
+        for i in 0..out.len() {
+            out[i] = (base[i] + self.delta[i] * u[i]).clamp(lo[i], hi[i]);
+        }
+        Ok(())
+    }
+
+    fn save_into(&self, ckpt: &mut Checkpoint) -> Result<(), CheckpointError> {
+        ckpt.set_meta("stage.lambda", &self.lambda)?;
+        ckpt.set_meta("stage.lo", &self.space.lo())?;
+        ckpt.set_meta("stage.hi", &self.space.hi())
+    }
+
+    fn load_from(ckpt: &Checkpoint) -> Result<Self, CheckpointError> {
+        let lambda: f32 = ckpt.meta("stage.lambda")?;
+        let lo: Vec<f32> = ckpt.meta("stage.lo")?;
+        let hi: Vec<f32> = ckpt.meta("stage.hi")?;
+        let bad = |e: String| CheckpointError::Invalid {
+            name: "stage".into(),
+            reason: e,
+        };
+        let space = BoxSpace::new(lo, hi).map_err(|e| bad(e.to_string()))?;
+        Self::new(space, lambda).map_err(|e| bad(e.to_string()))
+    }
+}
+
+/// Errors of a residual stage acting as a policy.
+#[derive(Debug, thiserror::Error)]
+pub enum StageError {
+    /// The base policy failed.
+    #[error("base policy: {0}")]
+    Base(Box<dyn std::error::Error + Send + Sync>),
+    /// The actor failed.
+    #[error("residual actor: {0}")]
+    Actor(#[from] NnError),
+    /// The residual map rejected its inputs.
+    #[error(transparent)]
+    Residual(#[from] ResidualError),
+    /// The observation does not fit the actor's input.
+    #[error(
+        "observation length {got} plus action dimension does not match actor input {expected}"
+    )]
+    Dimension {
+        /// Actor input length.
+        expected: usize,
+        /// Observation length.
+        got: usize,
+    },
+}
+
+/// A residual stage: base policy `B`, actor `A`, map `a_e = clip(a_b + δ ⊙ u)`.
+///
+/// In deterministic mode (`u = tanh(μ)`) it is a [`BasePolicy`], so stages nest:
+/// `Residual<Residual<B, A1>, A2>` is boosting with two learned stages.
+#[derive(Debug, Clone)]
+pub struct Residual<B, A> {
+    base: B,
+    actor: A,
+    map: ResidualMap,
+    input: Vec<f32>,
+    a_base: Vec<f32>,
+    u: Vec<f32>,
+}
+
+impl<B: BasePolicy, A: ResidualActor> Residual<B, A> {
+    /// Composes a stage, checking that base, actor and map agree on `m`.
+    pub fn new(base: B, actor: A, map: ResidualMap) -> Result<Self, ResidualError> {
+        let m = map.space().dim();
+        for got in [base.action_dim(), actor.action_dim()] {
+            if got != m {
+                return Err(SpaceError::Dimension { expected: m, got }.into());
+            }
+        }
+        Ok(Self {
+            base,
+            actor,
+            map,
+            input: Vec::new(),
+            a_base: vec![0.0; m],
+            u: vec![0.0; m],
+        })
+    }
+
+    /// The base policy.
+    pub fn base(&self) -> &B {
+        &self.base
+    }
+
+    /// The base policy, mutably.
+    pub fn base_mut(&mut self) -> &mut B {
+        &mut self.base
+    }
+
+    /// The actor.
+    pub fn actor(&self) -> &A {
+        &self.actor
+    }
+
+    /// The residual map.
+    pub fn map(&self) -> &ResidualMap {
+        &self.map
+    }
+
+    /// Splits the stage into its parts.
+    pub fn into_parts(self) -> (B, A, ResidualMap) {
+        (self.base, self.actor, self.map)
+    }
+
+    /// The deterministic action and its parts: writes `a_e` into `out` and returns
+    /// `(a_b, u)` with `u = tanh(μ(s, a_b))`.
+    pub fn act_deterministic(
+        &mut self,
+        obs: &[f32],
+        out: &mut [f32],
+    ) -> Result<(&[f32], &[f32]), StageError> {
+        let m = self.map.space().dim();
+        if obs.len() + m != self.actor.input_dim() {
+            return Err(StageError::Dimension {
+                expected: self.actor.input_dim(),
+                got: obs.len(),
+            });
+        }
+        self.base
+            .base_action(obs, &mut self.a_base)
+            .map_err(|e| StageError::Base(Box::new(e)))?;
+        self.input.clear();
+        self.input.extend_from_slice(obs);
+        self.input.extend_from_slice(&self.a_base);
+        self.actor.mode(&self.input, &mut self.u)?;
+        self.map.apply(&self.a_base, &self.u, out)?;
+        Ok((&self.a_base, &self.u))
+    }
+}
+
+impl<B: BasePolicy, A: PersistActor> Residual<B, A> {
+    /// Saves the actor weights, `λ` and the bounds to `path` (safetensors, atomic).
+    /// The base is not saved: it is code (or its own stored stage).
+    pub fn save(&self, path: impl AsRef<Path>) -> Result<(), CheckpointError> {
+        let mut ckpt = Checkpoint::default();
+        self.actor.save_into("actor", &mut ckpt)?;
+        self.map.save_into(&mut ckpt)?;
+        ckpt.write(path)
+    }
+
+    /// Loads a stage saved by [`Self::save`] on top of `base`.
+    pub fn load(base: B, path: impl AsRef<Path>) -> Result<Self, CheckpointError> {
+        let ckpt = Checkpoint::read(path)?;
+        let actor = A::load_from("actor", &ckpt)?;
+        let map = ResidualMap::load_from(&ckpt)?;
+        Self::new(base, actor, map).map_err(|e| CheckpointError::Invalid {
+            name: "stage".into(),
+            reason: e.to_string(),
+        })
+    }
+}
+
+impl<B: BasePolicy, A: ResidualActor> BasePolicy for Residual<B, A> {
+    type Error = StageError;
+
+    fn action_dim(&self) -> usize {
+        self.map.space().dim()
+    }
+
+    fn base_action(&mut self, obs: &[f32], out: &mut [f32]) -> Result<(), StageError> {
+        self.act_deterministic(obs, out).map(|_| ())
+    }
+}

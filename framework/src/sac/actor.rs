@@ -1,0 +1,168 @@
+//! The tanh-Gaussian residual actor (inference side).
+
+use crate::checkpoint::{Checkpoint, CheckpointError};
+use crate::nn::{MlpWeights, NnError, Workspace};
+use crate::residual::{PersistActor, ResidualActor};
+use rand::rngs::StdRng;
+use rand::Rng;
+use rand_distr::StandardNormal;
+use std::sync::Arc;
+
+const HALF_LN_2PI: f32 = 0.918_938_5;
+
+/// `u = tanh(μ(x) + σ(x) ⊙ ξ)` with `[μ, z] = f_θ(x)` (one MLP, `2m` outputs) and
+/// `log σ = lo + (hi − lo)(tanh(z) + 1)/2`;
+/// `log π(u|x) = Σ_i [−ξ_i²/2 − log σ_i − ln(2π)/2 − 2(ln 2 − p_i − softplus(−2 p_i))]`,
+/// `p = μ + σ ⊙ ξ` (the last term is `ln(1 − tanh² p)`, computed stably).
+#[derive(Debug, Clone)]
+pub struct GaussianActor {
+    pub(crate) net: Arc<MlpWeights>,
+    act_dim: usize,
+    log_std_min: f32,
+    log_std_max: f32,
+}
+
+/// Stable `ln(1 + e^x)`.
+#[inline]
+pub(crate) fn softplus(x: f32) -> f32 {
+    x.max(0.0) + (-x.abs()).exp().ln_1p()
+}
+
+impl GaussianActor {
+    /// Wraps actor weights with `2m` outputs.
+    pub fn new(
+        net: Arc<MlpWeights>,
+        act_dim: usize,
+        log_std_min: f32,
+        log_std_max: f32,
+    ) -> Result<Self, NnError> {
+        let s = net.shape();
+        if s.nets != 1 || s.output != 2 * act_dim || act_dim == 0 || s.input <= act_dim {
+            return Err(NnError::Shape(format!(
+                "actor needs one net with 2·{act_dim} outputs, got {s:?}"
+            )));
+        }
+        Ok(Self {
+            net,
+            act_dim,
+            log_std_min,
+            log_std_max,
+        })
+    }
+
+    /// The weights.
+    pub fn weights(&self) -> &MlpWeights {
+        &self.net
+    }
+
+    /// `log σ` from the raw head `z`.
+    #[inline]
+    pub(crate) fn log_std(&self, z: f32) -> f32 {
+        self.log_std_min + 0.5 * (self.log_std_max - self.log_std_min) * (z.tanh() + 1.0)
+    }
+
+    /// `(log σ_min, log σ_max)`.
+    pub fn log_std_bounds(&self) -> (f32, f32) {
+        (self.log_std_min, self.log_std_max)
+    }
+
+    /// Samples `u` for `batch` rows of `input` into `u` (`batch × m`) and `log π` into
+    /// `logp` (length `batch`).
+    pub fn sample_batch(
+        &self,
+        input: &[f32],
+        batch: usize,
+        rng: &mut StdRng,
+        u: &mut Vec<f32>,
+        logp: &mut Vec<f32>,
+    ) -> Result<(), NnError> {
+        let m = self.act_dim;
+        let mut ws = Workspace::default();
+        let out = self.net.forward(input, batch, &mut ws)?;
+        u.clear();
+        logp.clear();
+        for row in out.chunks_exact(2 * m) {
+            let mut lp = 0.0f32;
+            for i in 0..m {
+                let ls = self.log_std(row[m + i]);
+                let xi: f32 = rng.sample(StandardNormal);
+                let p = row[i] + ls.exp() * xi;
+                u.push(p.tanh());
+                lp += -0.5 * xi * xi
+                    - ls
+                    - HALF_LN_2PI
+                    - 2.0 * (std::f32::consts::LN_2 - p - softplus(-2.0 * p));
+            }
+            logp.push(lp);
+        }
+        if !crate::nn::all_finite(u) || !crate::nn::all_finite(logp) {
+            return Err(NnError::NonFinite("actor sample"));
+        }
+        Ok(())
+    }
+}
+
+impl ResidualActor for GaussianActor {
+    fn input_dim(&self) -> usize {
+        self.net.shape().input
+    }
+
+    fn action_dim(&self) -> usize {
+        self.act_dim
+    }
+
+    fn sample(&self, input: &[f32], rng: &mut StdRng, u: &mut [f32]) -> Result<f32, NnError> {
+        if u.len() != self.act_dim {
+            return Err(NnError::Dimension {
+                what: "residual action",
+                expected: self.act_dim,
+                got: u.len(),
+            });
+        }
+        let (mut uu, mut lp) = (Vec::with_capacity(self.act_dim), Vec::with_capacity(1));
+        self.sample_batch(input, 1, rng, &mut uu, &mut lp)?;
+        u.copy_from_slice(&uu);
+        Ok(lp[0])
+    }
+
+    fn mode(&self, input: &[f32], u: &mut [f32]) -> Result<(), NnError> {
+        let m = self.act_dim;
+        if u.len() != m {
+            return Err(NnError::Dimension {
+                what: "residual action",
+                expected: m,
+                got: u.len(),
+            });
+        }
+        let mut ws = Workspace::default();
+        let out = self.net.forward(input, 1, &mut ws)?;
+        for (ui, mu) in u.iter_mut().zip(&out[..m]) {
+            *ui = mu.tanh();
+        }
+        if !crate::nn::all_finite(u) {
+            return Err(NnError::NonFinite("actor mode"));
+        }
+        Ok(())
+    }
+}
+
+impl PersistActor for GaussianActor {
+    fn save_into(&self, prefix: &str, ckpt: &mut Checkpoint) -> Result<(), CheckpointError> {
+        self.net.to_checkpoint(prefix, ckpt)?;
+        ckpt.set_meta(&format!("{prefix}.act_dim"), &self.act_dim)?;
+        ckpt.set_meta(
+            &format!("{prefix}.log_std_bounds"),
+            &(self.log_std_min, self.log_std_max),
+        )
+    }
+
+    fn load_from(prefix: &str, ckpt: &Checkpoint) -> Result<Self, CheckpointError> {
+        let net = MlpWeights::from_checkpoint(prefix, ckpt)?;
+        let act_dim: usize = ckpt.meta(&format!("{prefix}.act_dim"))?;
+        let (lo, hi): (f32, f32) = ckpt.meta(&format!("{prefix}.log_std_bounds"))?;
+        Self::new(Arc::new(net), act_dim, lo, hi).map_err(|e| CheckpointError::Invalid {
+            name: prefix.into(),
+            reason: e.to_string(),
+        })
+    }
+}
