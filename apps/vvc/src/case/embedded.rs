@@ -50,12 +50,12 @@ pub fn embedded_case_source(name: &str) -> Option<&'static EmbeddedCase> {
 #[derive(Debug, thiserror::Error)]
 pub enum LoadCaseError {
     /// The name is neither an embedded case nor a readable file.
-    #[error("cannot read case `{path}`: {source} (embedded cases: case33bw, case69, case118zh)")]
+    #[error("cannot read case `{path}`: {reason} (embedded cases: case33bw, case69, case118zh)")]
     Io {
         /// The path tried.
         path: String,
         /// The I/O error.
-        source: std::io::Error,
+        reason: std::io::Error,
     },
     /// The text is not a valid MATPOWER case.
     #[error(transparent)]
@@ -68,9 +68,9 @@ pub fn load_case(name_or_path: &str) -> Result<Case, LoadCaseError> {
         return Ok(parse_matpower(c.text, &format!("<embedded>/{}.m", c.name))?);
     }
     let path = Path::new(name_or_path);
-    let text = std::fs::read(path).map_err(|source| LoadCaseError::Io {
+    let text = std::fs::read(path).map_err(|reason| LoadCaseError::Io {
         path: name_or_path.to_string(),
-        source,
+        reason,
     })?;
     Ok(parse_matpower(
         &String::from_utf8_lossy(&text),
