@@ -1,0 +1,235 @@
+//! Load and generation profiles and the per-step scenarios drawn from them.
+//!
+//! A profile holds two normalised series (maximum 1.0) at 96 fifteen-minute steps a day.
+//! The scenario of step `t` follows the authors' setup: every bus's load P and Q are the
+//! nominal values times `load[t] · ξ_i`, and every IB-ER's active power is
+//! `gen_scale · max(gen[t], 0) · ξ_j` MW, with every `ξ` drawn i.i.d. from
+//! `U(1 − noise, 1 + noise)` (the paper's 20 % noise: `noise = 0.2`).
+//!
+//! The draws of step `t` come from a generator seeded by `(seed, t)` alone, so a scenario
+//! is a pure function of the seed and the step: every method of an experiment sees the
+//! same scenarios, and cached model-based actions stay valid.
+
+use std::path::Path;
+
+use rand::{rngs::StdRng, SeedableRng};
+use rand_distr::{Distribution, Uniform};
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::device::Scenario;
+
+/// Steps per day (15-minute resolution).
+pub const STEPS_PER_DAY: usize = 96;
+
+/// The embedded 401-day profile (`apps/vvc/data/profiles/load_gen_96.csv`).
+const EMBEDDED_CSV: &str = include_str!("../data/profiles/load_gen_96.csv");
+
+/// A profile that could not be read.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum ProfileError {
+    /// The file could not be read.
+    #[error("cannot read profile `{path}`: {reason}")]
+    Io {
+        /// The path.
+        path: String,
+        /// The I/O error text.
+        reason: String,
+    },
+    /// The header lacks a required column.
+    #[error("{file}: header has no `{column}` column (need `load` and `gen`)")]
+    MissingColumn {
+        /// The file.
+        file: String,
+        /// The missing column.
+        column: &'static str,
+    },
+    /// A data row is malformed.
+    #[error("{file}:{line}: {message}")]
+    Row {
+        /// The file.
+        file: String,
+        /// 1-based line in the file (the header is line 1).
+        line: usize,
+        /// What is wrong.
+        message: String,
+    },
+    /// The series is not a whole number of days.
+    #[error("{file}: {rows} rows is not a whole number of {STEPS_PER_DAY}-step days")]
+    PartialDay {
+        /// The file.
+        file: String,
+        /// Data rows read.
+        rows: usize,
+    },
+}
+
+/// Normalised load and generation levels per 15-minute step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Profile {
+    /// Load level per step (max 1.0).
+    pub load: Vec<f64>,
+    /// Generation level per step (max 1.0; slightly negative values are clipped at use).
+    pub gen: Vec<f64>,
+}
+
+impl Profile {
+    /// The embedded profile of the authors (401 days).
+    pub fn embedded() -> Result<Profile, ProfileError> {
+        Profile::parse_csv(EMBEDDED_CSV, "<embedded>/load_gen_96.csv")
+    }
+
+    /// Reads a profile CSV file; see [`Profile::parse_csv`] for the format.
+    pub fn from_path(path: &Path) -> Result<Profile, ProfileError> {
+        let text = std::fs::read_to_string(path).map_err(|e| ProfileError::Io {
+            path: path.display().to_string(),
+            reason: e.to_string(),
+        })?;
+        Profile::parse_csv(&text, &path.display().to_string())
+    }
+
+    /// Parses a CSV with a header naming at least the columns `load` and `gen` (others,
+    /// such as `step,day,slot`, are ignored); one row per 15-minute step, whole days only.
+    /// Values must be finite, and loads non-negative.
+    pub fn parse_csv(text: &str, file: &str) -> Result<Profile, ProfileError> {
+        let mut reader = csv::ReaderBuilder::new()
+            .trim(csv::Trim::All)
+            .from_reader(text.as_bytes());
+        let row_err = |line: usize, message: String| ProfileError::Row {
+            file: file.to_string(),
+            line,
+            message,
+        };
+        let headers = reader
+            .headers()
+            .map_err(|e| row_err(1, e.to_string()))?
+            .clone();
+        let column = |name: &'static str| {
+            headers
+                .iter()
+                .position(|h| h == name)
+                .ok_or(ProfileError::MissingColumn {
+                    file: file.to_string(),
+                    column: name,
+                })
+        };
+        let (load_col, gen_col) = (column("load")?, column("gen")?);
+        let mut profile = Profile {
+            load: Vec::new(),
+            gen: Vec::new(),
+        };
+        for (k, record) in reader.records().enumerate() {
+            let line = k + 2;
+            let record = record.map_err(|e| row_err(line, e.to_string()))?;
+            let field = |col: usize, name: &str| -> Result<f64, ProfileError> {
+                let text = record.get(col).unwrap_or("");
+                match text.parse::<f64>() {
+                    Ok(v) if v.is_finite() => Ok(v),
+                    _ => Err(row_err(
+                        line,
+                        format!("`{name}` value `{text}` is not a finite number"),
+                    )),
+                }
+            };
+            let load = field(load_col, "load")?;
+            if load < 0.0 {
+                return Err(row_err(line, format!("`load` value {load} is negative")));
+            }
+            profile.load.push(load);
+            profile.gen.push(field(gen_col, "gen")?);
+        }
+        let rows = profile.load.len();
+        if rows == 0 || rows % STEPS_PER_DAY != 0 {
+            return Err(ProfileError::PartialDay {
+                file: file.to_string(),
+                rows,
+            });
+        }
+        Ok(profile)
+    }
+
+    /// Number of whole days.
+    pub fn n_days(&self) -> usize {
+        self.load.len() / STEPS_PER_DAY
+    }
+
+    /// Number of steps.
+    pub fn n_steps(&self) -> usize {
+        self.load.len()
+    }
+}
+
+/// How scenarios are drawn from a profile.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ScenarioConfig {
+    /// Half-width of the multiplicative uniform noise: factors from `U(1 − noise, 1 + noise)`.
+    pub noise: f64,
+    /// IB-ER active power at generation level 1.0, MW (1.5 for 33/69-bus, 2 for 118-bus).
+    pub gen_scale_mw: f64,
+}
+
+impl Default for ScenarioConfig {
+    fn default() -> Self {
+        ScenarioConfig {
+            noise: 0.2,
+            gen_scale_mw: 1.5,
+        }
+    }
+}
+
+impl ScenarioConfig {
+    /// The paper's setting for a case: `gen_scale` 2 MW for case118zh, 1.5 MW otherwise.
+    pub fn paper(case_name: &str) -> ScenarioConfig {
+        ScenarioConfig {
+            gen_scale_mw: if case_name == "case118zh" { 2.0 } else { 1.5 },
+            ..ScenarioConfig::default()
+        }
+    }
+
+    /// Checks `0 ≤ noise < 1` and a finite, non-negative `gen_scale_mw`.
+    pub fn validate(&self) -> Result<(), String> {
+        if !(0.0..1.0).contains(&self.noise) {
+            return Err(format!(
+                "scenario noise must be in [0, 1), got {}",
+                self.noise
+            ));
+        }
+        if !(self.gen_scale_mw.is_finite() && self.gen_scale_mw >= 0.0) {
+            return Err(format!(
+                "gen_scale_mw must be finite and >= 0, got {}",
+                self.gen_scale_mw
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Draws the scenario of step `t` (`t` wraps around the profile's length) for a network
+/// of `n_bus` buses with `n_ib_er` IB-ERs.
+pub fn draw_scenario(
+    profile: &Profile,
+    cfg: &ScenarioConfig,
+    seed: u64,
+    t: usize,
+    n_bus: usize,
+    n_ib_er: usize,
+) -> Scenario {
+    let k = t % profile.n_steps();
+    let mut rng = StdRng::seed_from_u64(step_seed(seed, t as u64));
+    let noise = Uniform::new_inclusive(1.0 - cfg.noise, 1.0 + cfg.noise);
+    let load = profile.load[k];
+    let gen = profile.gen[k].max(0.0) * cfg.gen_scale_mw;
+    Scenario {
+        load_multiplier: (0..n_bus).map(|_| load * noise.sample(&mut rng)).collect(),
+        der_p_mw: (0..n_ib_er).map(|_| gen * noise.sample(&mut rng)).collect(),
+    }
+}
+
+/// SplitMix64 of `seed` and `t`: independent, reproducible generator seeds per step.
+fn step_seed(seed: u64, t: u64) -> u64 {
+    let mut z = seed ^ t.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
