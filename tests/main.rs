@@ -3,3 +3,4 @@
 mod framework;
 mod opf;
 mod pf;
+mod vvc;

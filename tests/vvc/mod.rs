@@ -1,0 +1,3 @@
+//! The VVC application: profiles, scenarios, the environment and the experiments.
+
+mod profile;
