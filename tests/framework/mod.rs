@@ -1,1 +1,5 @@
 //! Integration tests of the `rdrl` framework (owned by the framework work).
+
+mod common;
+mod components;
+mod learning;

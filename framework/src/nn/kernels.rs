@@ -3,23 +3,67 @@
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
 
+/// A row-major `rows × cols` matrix with row stride `rs`, held as its column-major
+/// transpose (`cols × rows`, column stride `rs`): faer's native layout.
+#[derive(Clone, Copy)]
+pub(crate) struct RowMajor<'a> {
+    t: MatRef<'a, f32>,
+}
+
+impl<'a> RowMajor<'a> {
+    /// The transposed matrix (a free relabelling).
+    #[inline]
+    pub(crate) fn transpose(self) -> RowMajorT<'a> {
+        RowMajorT { t: self.t }
+    }
+}
+
+/// The transpose of a [`RowMajor`] view.
+#[derive(Clone, Copy)]
+pub(crate) struct RowMajorT<'a> {
+    t: MatRef<'a, f32>,
+}
+
+/// Either a row-major view or its transpose, as the column-major transpose faer sees.
+pub(crate) trait AsT<'a> {
+    /// `Xᵀ` as a faer view.
+    fn t(self) -> MatRef<'a, f32>;
+}
+
+impl<'a> AsT<'a> for RowMajor<'a> {
+    #[inline]
+    fn t(self) -> MatRef<'a, f32> {
+        self.t
+    }
+}
+
+impl<'a> AsT<'a> for RowMajorT<'a> {
+    #[inline]
+    fn t(self) -> MatRef<'a, f32> {
+        self.t.transpose()
+    }
+}
+
 /// Row-major `rows × cols` view with row stride `rs` starting at `s[0]`.
 #[inline]
-pub(crate) fn view(s: &[f32], rows: usize, cols: usize, rs: usize) -> MatRef<'_, f32> {
-    MatRef::from_row_major_slice_with_stride(s, rows, cols, rs)
+pub(crate) fn view(s: &[f32], rows: usize, cols: usize, rs: usize) -> RowMajor<'_> {
+    RowMajor {
+        t: MatRef::from_column_major_slice_with_stride(s, cols, rows, rs),
+    }
 }
 
-/// Mutable row-major view.
+/// Mutable row-major view, as its column-major transpose.
 #[inline]
 pub(crate) fn view_mut(s: &mut [f32], rows: usize, cols: usize, rs: usize) -> MatMut<'_, f32> {
-    MatMut::from_row_major_slice_with_stride_mut(s, rows, cols, rs)
+    MatMut::from_column_major_slice_with_stride_mut(s, cols, rows, rs)
 }
 
-/// `dst ← a b` (`add = false`) or `dst ← dst + a b` (`add = true`).
+/// `C ← A B` (`add = false`) or `C ← C + A B` (`add = true`) for row-major `C`, computed
+/// as `Cᵀ = Bᵀ Aᵀ` on column-major data.
 #[inline]
-pub(crate) fn gemm(dst: MatMut<'_, f32>, add: bool, a: MatRef<'_, f32>, b: MatRef<'_, f32>) {
+pub(crate) fn gemm<'a, 'b>(dst_t: MatMut<'_, f32>, add: bool, a: impl AsT<'a>, b: impl AsT<'b>) {
     let acc = if add { Accum::Add } else { Accum::Replace };
-    matmul(dst, acc, a, b, 1.0f32, Par::Seq);
+    matmul(dst_t, acc, b.t(), a.t(), 1.0f32, Par::Seq);
 }
 
 /// Adds the bias row `b` to every row of `y` (`rows × b.len()`, contiguous).
@@ -56,6 +100,31 @@ pub(crate) fn relu_backward(g: &mut [f32], a: &[f32]) {
     for (gi, ai) in g.iter_mut().zip(a) {
         if *ai <= 0.0 {
             *gi = 0.0;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gemm_row_major_small() {
+        let (m, k, n) = (4usize, 5usize, 21usize);
+        let a: Vec<f32> = (0..m * k).map(|x| x as f32 * 0.1).collect();
+        let b: Vec<f32> = (0..k * n).map(|x| (x % 7) as f32 * 0.2).collect();
+        let mut c = vec![0.0f32; m * n];
+        gemm(
+            view_mut(&mut c, m, n, n),
+            false,
+            view(&a, m, k, k),
+            view(&b, k, n, n),
+        );
+        for i in 0..m {
+            for j in 0..n {
+                let r: f32 = (0..k).map(|p| a[i * k + p] * b[p * n + j]).sum();
+                assert!((c[i * n + j] - r).abs() < 1e-4);
+            }
         }
     }
 }

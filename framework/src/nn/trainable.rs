@@ -163,3 +163,172 @@ impl TrainableMlp {
         Ok(y.put_tape(tape))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{rngs::StdRng, Rng, SeedableRng};
+
+    /// Independent f64 forward of the documented layout.
+    fn ref_forward(
+        w: &[Vec<f64>],
+        b: &[Vec<f64>],
+        s: &MlpShape,
+        x: &[f64],
+        batch: usize,
+    ) -> Vec<f64> {
+        let dims = s.dims();
+        let n = s.nets;
+        let mut y = vec![0.0; batch * n * s.output];
+        for net in 0..n {
+            for r in 0..batch {
+                let mut a: Vec<f64> = x[r * s.input..(r + 1) * s.input].to_vec();
+                for l in 0..s.layers() {
+                    let (i, o) = (dims[l], dims[l + 1]);
+                    let mut z = vec![0.0; o];
+                    for (j, zj) in z.iter_mut().enumerate() {
+                        let mut acc = b[l][net * o + j];
+                        for (p, ap) in a.iter().enumerate() {
+                            let wij = if l == 0 {
+                                w[0][p * n * o + net * o + j]
+                            } else {
+                                w[l][net * i * o + p * o + j]
+                            };
+                            acc += ap * wij;
+                        }
+                        *zj = if l + 1 < s.layers() {
+                            acc.max(0.0)
+                        } else {
+                            acc
+                        };
+                    }
+                    a = z;
+                }
+                for j in 0..s.output {
+                    y[r * n * s.output + net * s.output + j] = a[j];
+                }
+            }
+        }
+        y
+    }
+
+    #[test]
+    fn ensemble_forward_and_gradients_match_f64_reference() {
+        let shape = MlpShape {
+            input: 5,
+            hidden: vec![7, 6],
+            output: 2,
+            nets: 3,
+        };
+        let mut rng = StdRng::seed_from_u64(3);
+        let weights = MlpWeights::init(shape.clone(), None, &mut rng).unwrap();
+        let dev = Cpu::default();
+        let net = TrainableMlp::new(weights.clone(), &dev).unwrap();
+        let batch = 4;
+        let x: Vec<f32> = (0..batch * 5).map(|_| rng.gen_range(-1.0..1.0)).collect();
+        let c: Vec<f32> = (0..batch * 6).map(|_| rng.gen_range(-1.0..1.0)).collect();
+        let w64: Vec<Vec<f64>> = weights
+            .w
+            .iter()
+            .map(|v| v.iter().map(|&a| a as f64).collect())
+            .collect();
+        let b64: Vec<Vec<f64>> = weights
+            .b
+            .iter()
+            .map(|v| v.iter().map(|&a| a as f64).collect())
+            .collect();
+        let x64: Vec<f64> = x.iter().map(|&a| a as f64).collect();
+        let loss64 = |w: &[Vec<f64>], b: &[Vec<f64>], x: &[f64]| -> f64 {
+            ref_forward(w, b, &shape, x, batch)
+                .iter()
+                .zip(&c)
+                .map(|(y, c)| y * *c as f64)
+                .sum()
+        };
+        // forward
+        let xt: Mat = dev.tensor_from_vec(x.clone(), (batch, 5));
+        let ct: Mat = dev.tensor_from_vec(c.clone(), (batch, 6));
+        let y = net
+            .forward(xt.clone().traced(Gradients::leaky()), GradMode::Params)
+            .unwrap();
+        let yref = ref_forward(&w64, &b64, &shape, &x64, batch);
+        for (a, r) in y.as_vec().iter().zip(&yref) {
+            assert!((*a as f64 - r).abs() < 1e-5, "{a} vs {r}");
+        }
+        // parameter gradients vs central differences
+        let grads = (y * ct.clone()).sum().backward();
+        let eps = 1e-6;
+        for (k, p) in net.params().iter().enumerate() {
+            let g = grads.get(p).as_vec();
+            let (l, is_w) = (k / 2, k % 2 == 0);
+            for idx in 0..g.len() {
+                let (mut wp, mut bp) = (w64.clone(), b64.clone());
+                let (mut wm, mut bm) = (w64.clone(), b64.clone());
+                if is_w {
+                    wp[l][idx] += eps;
+                    wm[l][idx] -= eps;
+                } else {
+                    bp[l][idx] += eps;
+                    bm[l][idx] -= eps;
+                }
+                let num = (loss64(&wp, &bp, &x64) - loss64(&wm, &bm, &x64)) / (2.0 * eps);
+                assert!(
+                    (g[idx] as f64 - num).abs() < 1e-4 * (1.0 + num.abs()),
+                    "param {k}[{idx}]: {} vs {num}",
+                    g[idx]
+                );
+            }
+        }
+        // input gradients for columns 1..4 only, parameters untouched
+        let y = net
+            .forward(xt.clone().traced(Gradients::leaky()), GradMode::Input(1..4))
+            .unwrap();
+        let mut grads = (y * ct).sum().backward();
+        let gx = grads.get(&xt).as_vec();
+        for r in 0..batch {
+            for col in 0..5 {
+                let idx = r * 5 + col;
+                let (mut xp, mut xm) = (x64.clone(), x64.clone());
+                xp[idx] += eps;
+                xm[idx] -= eps;
+                let num = (loss64(&w64, &b64, &xp) - loss64(&w64, &b64, &xm)) / (2.0 * eps);
+                let want = if (1..4).contains(&col) { num } else { 0.0 };
+                assert!(
+                    (gx[idx] as f64 - want).abs() < 1e-4 * (1.0 + want.abs()),
+                    "x[{r},{col}]: {} vs {want}",
+                    gx[idx]
+                );
+            }
+        }
+        for p in net.params() {
+            assert!(
+                grads.get_or_alloc_mut(p).unwrap().iter().all(|&v| v == 0.0),
+                "frozen parameters got gradients"
+            );
+        }
+    }
+
+    #[test]
+    fn tape_free_forward_matches_traced_forward() {
+        let shape = MlpShape {
+            input: 3,
+            hidden: vec![8],
+            output: 4,
+            nets: 1,
+        };
+        let mut rng = StdRng::seed_from_u64(1);
+        let weights = MlpWeights::init(shape, Some(1e-3), &mut rng).unwrap();
+        let dev = Cpu::default();
+        let net = TrainableMlp::new(weights.clone(), &dev).unwrap();
+        let x: Vec<f32> = (0..6).map(|i| i as f32 * 0.3 - 1.0).collect();
+        let y = net
+            .forward(dev.tensor_from_vec(x.clone(), (2, 3)), GradMode::Params)
+            .unwrap()
+            .as_vec();
+        let mut ws = crate::nn::Workspace::default();
+        let y2 = weights.forward(&x, 2, &mut ws).unwrap();
+        assert_eq!(y, y2);
+        // last layer U(-1e-3, 1e-3): outputs are tiny
+        assert!(y.iter().all(|v| v.abs() < 1e-2));
+    }
+}

@@ -1,0 +1,1 @@
+//! Component tests: clipping, buffer contents, save/load, determinism.
