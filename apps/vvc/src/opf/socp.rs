@@ -113,6 +113,9 @@ pub struct DistFlowSocp {
     base_mva: f64,
     upper: UpperBand,
     l_hat: Vec<f64>,
+    hi_band: usize,
+    hi_coef_nz: Vec<usize>,
+    v_max: f64,
     /// Quadratic cost (zero), `n_x × n_x`.
     pub p_mat: CscMatrix<f64>,
     /// Linear cost `q`, MW per unit of each variable.
@@ -345,6 +348,7 @@ impl DistFlowSocp {
         } else {
             lay.w
         };
+        let hi_band = row;
         for p in 0..m {
             // (w − v̄²)/(2v̄) − s⁺ ≤ 0
             put(row, w_upper + p, 1.0 / (2.0 * v_max));
@@ -399,6 +403,15 @@ impl DistFlowSocp {
             q_vec[lay.s_lo + p] = slack_price;
         }
         let a_mat = CscMatrix::new_from_triplets(row, lay.n_x, ti, tj, tv);
+        // Where the upper-band coefficients of w (or w̃) sit in A's nonzeros.
+        let hi_coef_nz = (0..m)
+            .map(|p| {
+                let c = w_upper + p;
+                (a_mat.colptr[c]..a_mat.colptr[c + 1])
+                    .find(|&k| a_mat.rowval[k] == hi_band + 2 * p)
+                    .ok_or_else(|| OpfError::Setup("upper-band entry missing from A".into()))
+            })
+            .collect::<Result<Vec<_>, _>>()?;
         Ok(DistFlowSocp {
             layout: lay,
             rows: Rows {
@@ -414,6 +427,9 @@ impl DistFlowSocp {
             base_mva: net.base_mva,
             upper,
             l_hat: vec![0.0; m],
+            hi_band,
+            hi_coef_nz,
+            v_max,
             p_mat: CscMatrix::zeros((lay.n_x, lay.n_x)),
             q_vec,
             a_mat,
@@ -462,6 +478,25 @@ impl DistFlowSocp {
             self.l_hat[p] = l_by_bus[br.child];
         }
         self.update_fixed_current_rows();
+    }
+
+    /// Moves the tangent of the upper band `s⁺ ≥ √w − v̄` from `v̄` to `v_ref_j =
+    /// max(V̂_j, v̄)` (`vm_by_bus`: voltages by dense bus index, e.g. from an AC power
+    /// flow): `s⁺_j ≥ w_j/(2 v_ref) + v_ref/2 − v̄`, exact at `V = v_ref`. Changes `A`;
+    /// returns whether any coefficient changed.
+    pub fn set_upper_tangent(&mut self, vm_by_bus: &[f64]) -> bool {
+        let mut changed = false;
+        for (p, br) in self.branches.iter().enumerate() {
+            let v_ref = vm_by_bus[br.child].max(self.v_max);
+            let coef = 1.0 / (2.0 * v_ref);
+            let k = self.hi_coef_nz[p];
+            if self.a_mat.nzval[k] != coef {
+                changed = true;
+                self.a_mat.nzval[k] = coef;
+            }
+            self.b_vec[self.hi_band + 2 * p] = self.v_max - v_ref / 2.0;
+        }
+        changed
     }
 
     /// Rewrites the `b` entries of the fixed-current rows from the injections and `l̂`.

@@ -58,6 +58,13 @@ impl SocpSolver {
         Ok(SocpSolver { socp, solver })
     }
 
+    /// Pushes the current `A` values to clarabel (after a tangent move).
+    fn push_a(&mut self) -> Result<(), OpfError> {
+        self.solver
+            .update_A(&self.socp.a_mat)
+            .map_err(|e| OpfError::Setup(e.to_string()))
+    }
+
     /// Pushes the current `b` and solves.
     fn solve(&mut self, stage: &'static str, accept_almost: bool) -> Result<SolveResult, OpfError> {
         self.solver
@@ -266,8 +273,14 @@ impl Opf {
             }
             self.currents_from_last_pf();
             let l_hat = std::mem::take(&mut self.l_hat);
+            let vm = self.evaluator.last_solution().map(|s| s.vm_pu.clone());
             let rs = self.repair_solver()?;
             rs.socp.set_fixed_current(&l_hat);
+            if let Some(vm) = vm {
+                if rs.socp.set_upper_tangent(&vm) {
+                    rs.push_a()?;
+                }
+            }
             let res = rs.solve("repair", accept);
             self.l_hat = l_hat;
             let Ok(res) = res else {
@@ -319,6 +332,10 @@ impl Opf {
         let l_hat = std::mem::take(&mut self.l_hat);
         let rs = self.repair_solver()?;
         rs.socp.set_fixed_current(&l_hat);
+        let v_max = vec![0.0; l_hat.len()];
+        if rs.socp.set_upper_tangent(&v_max) {
+            rs.push_a()?;
+        }
         let res = rs.solve("fallback", accept);
         self.l_hat = l_hat;
         let res = res?;
