@@ -7,8 +7,8 @@
 //!
 //! Every non-slack bus `j` has one parent branch from bus `i`, with `r`, `x` (p.u.) and
 //! `z² = r² + x²`. Variables: `w_j = V_j²`, the sending-end flows `P_j, Q_j`, the squared
-//! series current `l_j = |I_j|²`, the device reactive powers `q_d` (p.u.), the band
-//! slacks `s⁺_j, s⁻_j` and `u_j ≤ √w_j`. With `p_j, q_j` the fixed net injections
+//! series current `l_j = |I_j|²`, the device reactive powers `q_d` (p.u.) and the band
+//! slacks `s⁺_j, s⁻_j` (p.u. of voltage). With `p_j, q_j` the fixed net injections
 //! (generation − load + IB-ER active power), `g_j, b_j` the bus shunts (line charging
 //! counted as half a shunt at each end) and `C(j)` the children of `j`:
 //!
@@ -21,11 +21,13 @@
 //! ```
 //!
 //! The voltage band: `s⁺_j ≥ 0`, `s⁺_j ≥ (w_j − v̄²)/(2 v̄)` (the tangent of `√w − v̄` at
-//! `v̄`, exact at the band edge, an over-estimate of the violation outside it), and
-//! `s⁻_j ≥ 0`, `s⁻_j ≥ v − u_j` with `‖(2u_j, w_j − 1)‖ ≤ w_j + 1 ⇔ u_j² ≤ w_j`, which is
-//! exact: `v − √w_j`. Objective (MW): `base_mva · Σ r l + c_v Σ (s⁺ + s⁻)`. In the hard
-//! band the slacks leave the band rows (their coefficients become structural zeros), so
-//! the rows read `w_j ≤ v̄²` and `u_j ≥ v`.
+//! `v̄`: exact at the band edge, an over-estimate of the violation outside it; the repair
+//! moves the tangent point, [`DistFlowSocp::set_upper_tangent`]), and `s⁻_j ≥ 0`,
+//! `‖(2(v − s⁻_j), w_j − 1)‖ ≤ w_j + 1 ⇔ (v − s⁻_j)² ≤ w_j`, i.e. `s⁻_j ≥ v − √w_j`:
+//! exact, because `v − √w` is convex in `w`. Objective (MW):
+//! `base_mva · Σ r l + c_v Σ (s⁺ + s⁻)`. In the hard band the slacks leave the band rows
+//! (their coefficients become structural zeros), so the rows read `w_j ≤ v̄²` and
+//! `v² ≤ w_j`.
 //!
 //! With [`UpperBand::FixedCurrent`] the upper band is measured instead on a second,
 //! affine model of the voltage, the DistFlow equations with the current fixed at data `l̂`
@@ -75,7 +77,6 @@ struct Layout {
     qd: usize,
     s_hi: usize,
     s_lo: usize,
-    u: usize,
     pt: usize,
     qt: usize,
     wt: usize,
@@ -211,11 +212,10 @@ impl DistFlowSocp {
             qd: 4 * m,
             s_hi: 4 * m + n_dev,
             s_lo: 5 * m + n_dev,
-            u: 6 * m + n_dev,
-            pt: 7 * m + n_dev,
-            qt: 8 * m + n_dev,
-            wt: 9 * m + n_dev,
-            n_x: 7 * m + n_dev + tilde_len,
+            pt: 6 * m + n_dev,
+            qt: 7 * m + n_dev,
+            wt: 8 * m + n_dev,
+            n_x: 6 * m + n_dev + tilde_len,
         };
         let w0 = net.vm_setpoint_pu[net.slack].powi(2);
         let soft = band == BandMode::Soft;
@@ -355,11 +355,6 @@ impl DistFlowSocp {
             put(row, lay.s_hi + p, slack_coef);
             b.push(v_max / 2.0);
             row += 1;
-            // v − u − s⁻ ≤ 0
-            put(row, lay.u + p, -1.0);
-            put(row, lay.s_lo + p, slack_coef);
-            b.push(-v_min);
-            row += 1;
         }
         cones.push(SupportedConeT::NonnegativeConeT(row - nonneg_start));
 
@@ -381,12 +376,12 @@ impl DistFlowSocp {
             row += 4;
             cones.push(SupportedConeT::SecondOrderConeT(4));
         }
-        // --- low-side cones: (w + 1, 2u, w − 1) ⇔ u² ≤ w -------------------------
+        // --- low-side cones: (w + 1, 2(v − s⁻), w − 1) ⇔ (v − s⁻)² ≤ w ------------
         for p in 0..m {
             put(row, lay.w + p, -1.0);
-            put(row + 1, lay.u + p, -2.0);
+            put(row + 1, lay.s_lo + p, -2.0 * slack_coef);
             put(row + 2, lay.w + p, -1.0);
-            b.extend_from_slice(&[1.0, 0.0, -1.0]);
+            b.extend_from_slice(&[1.0, 2.0 * v_min, -1.0]);
             row += 3;
             cones.push(SupportedConeT::SecondOrderConeT(3));
         }
@@ -408,7 +403,7 @@ impl DistFlowSocp {
             .map(|p| {
                 let c = w_upper + p;
                 (a_mat.colptr[c]..a_mat.colptr[c + 1])
-                    .find(|&k| a_mat.rowval[k] == hi_band + 2 * p)
+                    .find(|&k| a_mat.rowval[k] == hi_band + p)
                     .ok_or_else(|| OpfError::Setup("upper-band entry missing from A".into()))
             })
             .collect::<Result<Vec<_>, _>>()?;
@@ -494,7 +489,7 @@ impl DistFlowSocp {
                 changed = true;
                 self.a_mat.nzval[k] = coef;
             }
-            self.b_vec[self.hi_band + 2 * p] = self.v_max - v_ref / 2.0;
+            self.b_vec[self.hi_band + p] = self.v_max - v_ref / 2.0;
         }
         changed
     }
