@@ -1,6 +1,76 @@
-//! SAC update benches (owned by the framework work).
-use criterion::{criterion_group, Criterion};
+//! SAC update benches (owned by the framework work): one full update at the paper's
+//! 33-bus sizes, beside faer's f32 matmul rate on a 128×512×512 product.
 
-fn placeholder(_c: &mut Criterion) {}
+use criterion::{criterion_group, Criterion, Throughput};
+use faer::linalg::matmul::matmul;
+use faer::{Accum, Mat, Par};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use rdrl::{Batch, Learner, RewardSpec, Sac, SacConfig};
+use std::time::Duration;
 
-criterion_group!(benches, placeholder);
+const BATCH: usize = 128;
+const OBS: usize = 103;
+const ACT: usize = 4;
+const HIDDEN: usize = 512;
+const CRITICS: usize = 2;
+
+/// Matmul FLOPs (2 per multiply-add) of one γ = 0 update with `CRITICS` critics:
+/// critic forward + weight gradients + activation gradients; actor forward + weight and
+/// activation gradients; critic forward + activation gradients down to `u` in the actor step.
+fn update_flops() -> u64 {
+    let (b, d, m, h, n) = (BATCH, OBS + ACT, ACT, HIDDEN, CRITICS);
+    let c = d + m;
+    let critic_fwd = n * (c * h + h * h + h);
+    let critic_da = n * (h * h + h); // layers 2 and 3
+    let actor_fwd = d * h + h * h + h * 2 * m;
+    let actor_da = h * h + h * 2 * m;
+    let critic_step = critic_fwd + critic_fwd + critic_da;
+    let actor_step = actor_fwd + actor_fwd + actor_da + critic_fwd + critic_da + m * n * h;
+    (2 * b * (critic_step + actor_step)) as u64
+}
+
+fn sac_update(c: &mut Criterion) {
+    let spec = RewardSpec::new([("r_p", 1.0), ("r_v", 50.0)]).expect("spec");
+    let mut sac = Sac::new(SacConfig::default(), OBS, ACT, spec).expect("sac");
+    let mut rng = StdRng::seed_from_u64(0);
+    let mut fill = |n: usize, lo: f32, hi: f32| -> Vec<f32> {
+        (0..n).map(|_| rng.gen_range(lo..hi)).collect()
+    };
+    let batch = Batch {
+        len: BATCH,
+        input: fill(BATCH * (OBS + ACT), -1.0, 1.0),
+        u: fill(BATCH * ACT, -0.99, 0.99),
+        reward: fill(BATCH * 2, -0.1, 0.0),
+        next_input: Vec::new(),
+        not_done: vec![0.0; BATCH],
+    };
+    let mut g = c.benchmark_group("sac");
+    g.sample_size(30)
+        .warm_up_time(Duration::from_secs(3))
+        .measurement_time(Duration::from_secs(15));
+    g.throughput(Throughput::Elements(update_flops()));
+    g.bench_function("update_33bus_obs103_act4_h512_b128_two_critics", |bch| {
+        bch.iter(|| sac.update(&batch).expect("update"))
+    });
+    let (m, k, n) = (128usize, 512usize, 512usize);
+    let a = Mat::<f32>::from_fn(m, k, |i, j| ((i * 7 + j) % 13) as f32 * 0.01);
+    let bm = Mat::<f32>::from_fn(k, n, |i, j| ((i + 3 * j) % 11) as f32 * 0.01);
+    let mut out = Mat::<f32>::zeros(m, n);
+    g.throughput(Throughput::Elements((2 * m * k * n) as u64));
+    g.bench_function("faer_matmul_f32_128x512x512", |bch| {
+        bch.iter(|| {
+            matmul(
+                out.as_mut(),
+                Accum::Replace,
+                a.as_ref(),
+                bm.as_ref(),
+                1.0f32,
+                Par::Seq,
+            )
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, sac_update);

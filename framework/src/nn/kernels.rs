@@ -97,10 +97,9 @@ pub(crate) fn add_col_sums(db: &mut [f32], dz: &[f32]) {
 /// ReLU backward on the post-activation `a`: `g ← g · 1[a > 0]`.
 #[inline]
 pub(crate) fn relu_backward(g: &mut [f32], a: &[f32]) {
+    // Branchless select: activation signs are random, so a branch mispredicts half the time.
     for (gi, ai) in g.iter_mut().zip(a) {
-        if *ai <= 0.0 {
-            *gi = 0.0;
-        }
+        *gi = if *ai > 0.0 { *gi } else { 0.0 };
     }
 }
 
