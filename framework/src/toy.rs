@@ -282,8 +282,8 @@ impl Environment for PointMass {
                 got: a.len(),
             });
         }
-        for i in 0..2 {
-            self.x[i] += self.eta * a[i].clamp(-1.0, 1.0);
+        for (x, ai) in self.x.iter_mut().zip(a) {
+            *x += self.eta * ai.clamp(-1.0, 1.0);
         }
         self.t += 1;
         let d = ((self.x[0] - self.goal[0]).powi(2) + (self.x[1] - self.goal[1]).powi(2)).sqrt();

@@ -8,6 +8,9 @@ use rand::Rng;
 use serde::{Deserialize, Serialize};
 use std::ops::Range;
 
+/// Callback `(layer, layer input, pre-activation gradient)` of the backward pass.
+pub(crate) type LayerGradFn<'a, E> = dyn FnMut(usize, &[f32], &[f32]) -> Result<(), E> + 'a;
+
 /// Shape of an ensemble of `nets` MLPs `input → hidden[0] → … → output`, ReLU between
 /// layers, linear output.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
@@ -216,7 +219,7 @@ impl MlpWeights {
         acts: &[Vec<f32>],
         batch: usize,
         dy: Vec<f32>,
-        mut on_params: Option<&mut dyn FnMut(usize, &[f32], &[f32]) -> Result<(), E>>,
+        mut on_params: Option<&mut LayerGradFn<'_, E>>,
         need_input: bool,
     ) -> Result<Option<Vec<f32>>, E> {
         let dims = self.shape.dims();
