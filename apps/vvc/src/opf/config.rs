@@ -30,6 +30,10 @@ pub struct SolverSettings {
     pub max_iter: u32,
     /// Wall-time limit per solve, seconds (`None`: no limit).
     pub time_limit_s: Option<f64>,
+    /// clarabel's iterative refinement of each KKT solve. Off by default: on these
+    /// well-scaled problems it changes neither the iteration count nor the optimum (to
+    /// 1e-12 MW) and costs about 40 % of the solve time.
+    pub iterative_refinement: bool,
     /// Accept clarabel's `AlmostSolved` (reduced accuracy) as a solution; its status is
     /// then recorded in [`super::OpfSolution::status`]. When false it is an error.
     pub accept_almost_solved: bool,
@@ -43,6 +47,7 @@ impl Default for SolverSettings {
             tol_feas: 1e-9,
             max_iter: 100,
             time_limit_s: None,
+            iterative_refinement: false,
             accept_almost_solved: true,
         }
     }

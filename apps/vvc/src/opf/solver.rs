@@ -43,6 +43,7 @@ impl SocpSolver {
             .tol_gap_rel(s.tol_gap_rel)
             .tol_feas(s.tol_feas)
             .max_iter(s.max_iter)
+            .iterative_refinement_enable(s.iterative_refinement)
             .time_limit(s.time_limit_s.unwrap_or(f64::INFINITY))
             .build()
             .map_err(|e| OpfError::Setup(e.to_string()))?;
