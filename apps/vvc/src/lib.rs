@@ -6,6 +6,7 @@
 //! * [`network`] — the validated per-unit network model and its radial tree;
 //! * [`pf`] — AC power flow by Newton-Raphson on a sparse faer LU;
 //! * [`device`] — the controllable IB-ERs and SVGs;
+//! * [`environment`] — the VVC environment (`rdrl::Environment`) and model-based bases;
 //! * [`opf`] — the model-based base policies MBO and AMBO (DistFlow SOCP, clarabel);
 //! * [`profile`] — load/generation profiles and the seeded per-step scenarios;
 //! * [`experiment`] — the runner of the paper's simulations: results, plots, report.
@@ -15,6 +16,7 @@
 
 pub mod case;
 pub mod device;
+pub mod environment;
 pub mod experiment;
 pub mod network;
 pub mod opf;

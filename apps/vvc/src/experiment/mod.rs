@@ -1,5 +1,16 @@
 //! The experiment runner: configurations, the grid of the paper's simulations, resumable
 //! and shardable execution, results (CSV, JSON, SVG) and the report.
 
+pub mod config;
+pub mod grid;
 pub mod io;
 pub mod plot;
+pub mod preset;
+pub mod report;
+pub mod run;
+
+pub use config::{Method, RunConfig};
+pub use grid::{execute, parse_shard, shard, units, GridSpec, Unit};
+pub use preset::Preset;
+pub use report::{write_report, ReportFiles};
+pub use run::{run, RunContext, RunError, RunSummary};

@@ -1,0 +1,114 @@
+//! `vvc reproduce`: the grid of the paper's simulations, resumable and shardable, then
+//! the report; `vvc report DIR`: the report alone, merged from any finished runs.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{bail, Result};
+use vvc::experiment::{
+    execute, parse_shard, shard, units, write_report, GridSpec, Preset, RunContext,
+};
+
+use crate::progress::steps_bar;
+
+/// Arguments of `vvc reproduce`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Cases (embedded names or .m files), comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "case33bw")]
+    cases: Vec<String>,
+    /// Training days (default: the preset's).
+    #[arg(long)]
+    days: Option<usize>,
+    /// Seeds, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "0")]
+    seeds: Vec<u64>,
+    /// Parallel runs on this machine.
+    #[arg(long, default_value_t = 2)]
+    jobs: usize,
+    /// Settings preset: `quick` (minutes) or `paper` (the full 300-day grid with the λ sweep).
+    #[arg(long, value_enum, default_value_t = Preset::Quick)]
+    preset: Preset,
+    /// Include the λ sweep 0.1 … 1.0 of RDRL and BRDRL (on by default with `--preset paper`).
+    #[arg(long)]
+    sweep: Option<bool>,
+    /// Run only slice K of N of the grid (1-based, e.g. a Slurm array task); merge with `vvc report`.
+    #[arg(long)]
+    shard: Option<String>,
+    /// Output directory.
+    #[arg(long, default_value = "runs")]
+    out: PathBuf,
+}
+
+/// Runs the command.
+pub fn run_cmd(args: &Args) -> Result<()> {
+    let spec = GridSpec {
+        cases: args.cases.clone(),
+        seeds: args.seeds.clone(),
+        preset: args.preset,
+        days: args.days,
+        sweep: args.sweep.unwrap_or(args.preset == Preset::Paper),
+    };
+    let mut todo = units(&spec);
+    if let Some(s) = &args.shard {
+        let (k, n) = parse_shard(s).map_err(anyhow::Error::msg)?;
+        todo = shard(todo, k, n);
+    }
+    let total: u64 = todo.iter().map(|u| u.steps()).sum();
+    let runs: usize = todo.iter().map(|u| u.runs.len()).sum();
+    eprintln!(
+        "{runs} runs in {} units on {} jobs → {}",
+        todo.len(),
+        args.jobs,
+        args.out.display()
+    );
+    let bar = steps_bar(total, "reproduce");
+    let started = Instant::now();
+    let (summaries, errors) = execute(
+        &todo,
+        args.jobs,
+        &RunContext {
+            out_dir: &args.out,
+            progress: &bar,
+        },
+    );
+    bar.finish_and_clear();
+    eprintln!(
+        "{} runs finished in {:.1} s",
+        summaries.len(),
+        started.elapsed().as_secs_f64()
+    );
+    for e in &errors {
+        eprintln!("error: {e}");
+    }
+    let files = write_report(&args.out)?;
+    println!("report: {}", files.markdown.display());
+    println!(
+        "plots:  {}/figures/ ({} SVG), and one folder per run under {}",
+        args.out.display(),
+        files.figures.len(),
+        args.out.display()
+    );
+    if !errors.is_empty() {
+        bail!("{} of the runs failed", errors.len());
+    }
+    Ok(())
+}
+
+/// Arguments of `vvc report`.
+#[derive(clap::Args)]
+pub struct ReportArgs {
+    /// A directory of runs (shards' outputs copied together are fine).
+    dir: PathBuf,
+}
+
+/// Runs `vvc report`.
+pub fn report_cmd(args: &ReportArgs) -> Result<()> {
+    let files = write_report(&args.dir)?;
+    println!(
+        "report: {}\nfigures: {}",
+        files.markdown.display(),
+        files.figures.len()
+    );
+    Ok(())
+}

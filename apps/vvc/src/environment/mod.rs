@@ -1,0 +1,328 @@
+//! The Volt-Var control environment and the model-based base policies for RL.
+//!
+//! **State** `s_t = (P, Q, V, Q_G)`: the net active and reactive injection of every bus
+//! (MW, MVAr; the slack's is the import from the grid), every bus voltage magnitude (p.u.)
+//! and the reactive power of every device (MVAr), from an AC power flow of step `t`'s
+//! scenario with the devices still at the previous action. **Action** `a = Q_G`, MVAr,
+//! in the device box `[−q_max, q_max]`. **Reward** components `r_p = −loss` (MW) and
+//! `r_v = −Σ_i [max(V_i − 1.05, 0) + max(0.95 − V_i, 0)]` (p.u.), weights `1` and
+//! `c_v = 50`: `r = r_p + c_v r_v`, both computed by the AC power flow of the executed
+//! action on the accurate network.
+//!
+//! One episode is the configured day range (96 steps a day), truncated at its end.
+
+mod base;
+
+use std::sync::{Arc, Mutex};
+
+use rdrl::space::BoxSpace;
+use rdrl::{EpisodeStatus, RewardSpec, Step};
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+pub use base::{ActionTable, ModelBase};
+
+use crate::device::{DeviceSet, Scenario};
+use crate::network::Network;
+use crate::opf::{AcEvaluation, AcEvaluator, OpfConfig, OpfError};
+use crate::profile::{draw_scenario, Profile, ScenarioConfig, STEPS_PER_DAY};
+
+/// Which days of the profile an environment plays, and how scenarios are drawn.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EnvConfig {
+    /// First day of the profile (0-based).
+    pub first_day: usize,
+    /// Number of days in one episode (the training period; paper: 300).
+    pub days: usize,
+    /// Scenario noise and IB-ER scale; `None` takes the paper's setting for the case.
+    pub scenario: Option<ScenarioConfig>,
+}
+
+impl Default for EnvConfig {
+    fn default() -> Self {
+        EnvConfig {
+            first_day: 0,
+            days: 300,
+            scenario: None,
+        }
+    }
+}
+
+/// An environment failure, with the step (0-based, within the episode) it happened at.
+#[derive(Debug, Error)]
+pub enum EnvError {
+    /// The configuration does not fit the profile or network.
+    #[error("invalid environment configuration: {0}")]
+    Config(String),
+    /// The action has the wrong length or a non-finite value.
+    #[error("step {step}: invalid action: {message}")]
+    Action {
+        /// Step.
+        step: usize,
+        /// What is wrong.
+        message: String,
+    },
+    /// The AC power flow (or the scenario it was given) failed.
+    #[error("step {step}: power flow failed: {source}")]
+    PowerFlow {
+        /// Step.
+        step: usize,
+        /// Cause.
+        #[source]
+        source: OpfError,
+    },
+}
+
+/// What the environment is showing now: the seed and absolute profile step of the current
+/// state and its scenario. Shared with [`ModelBase`], which plans on the same scenario
+/// the operator measures.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Current {
+    /// Scenario seed.
+    pub seed: u64,
+    /// Absolute step in the profile (`day · 96 + slot`).
+    pub step: usize,
+    /// The scenario of that step.
+    pub scenario: Scenario,
+}
+
+/// A handle on the environment's current scenario.
+pub type ScenarioFeed = Arc<Mutex<Current>>;
+
+/// The VVC environment; implements [`rdrl::Environment`].
+pub struct VvcEnv {
+    evaluator: AcEvaluator,
+    profile: Arc<Profile>,
+    scenario_cfg: ScenarioConfig,
+    n_bus: usize,
+    n_ib_er: usize,
+    first_step: usize,
+    n_steps: usize,
+    seed: u64,
+    t: usize,
+    q_prev: Vec<f64>,
+    q_buf: Vec<f64>,
+    obs: Vec<f32>,
+    space: BoxSpace,
+    spec: RewardSpec,
+    feed: ScenarioFeed,
+    last: Option<AcEvaluation>,
+}
+
+impl VvcEnv {
+    /// An environment on the accurate network `net` with `devices`; `opf` supplies the
+    /// voltage band, `c_v` and the power-flow options; `seed` is the default scenario seed.
+    pub fn new(
+        net: &Network,
+        devices: &DeviceSet,
+        opf: &OpfConfig,
+        profile: Arc<Profile>,
+        cfg: &EnvConfig,
+        seed: u64,
+    ) -> Result<VvcEnv, EnvError> {
+        let scenario_cfg = cfg
+            .scenario
+            .unwrap_or_else(|| ScenarioConfig::paper(&net.name));
+        scenario_cfg.validate().map_err(EnvError::Config)?;
+        if cfg.days == 0 || cfg.first_day + cfg.days > profile.n_days() {
+            return Err(EnvError::Config(format!(
+                "days {}..{} are outside the profile's {} days",
+                cfg.first_day,
+                cfg.first_day + cfg.days,
+                profile.n_days()
+            )));
+        }
+        let evaluator = AcEvaluator::new(net, devices, opf)
+            .map_err(|source| EnvError::PowerFlow { step: 0, source })?;
+        let (lo, hi): (Vec<f32>, Vec<f32>) = devices
+            .q_bounds_mvar()
+            .iter()
+            .map(|&(l, h)| (l as f32, h as f32))
+            .unzip();
+        let space = BoxSpace::new(lo, hi).map_err(|e| EnvError::Config(e.to_string()))?;
+        let spec = RewardSpec::new([("loss", 1.0), ("violation", opf.c_v)])
+            .map_err(|e| EnvError::Config(e.to_string()))?;
+        let n_bus = net.n_bus();
+        let m = devices.len();
+        let first_step = cfg.first_day * STEPS_PER_DAY;
+        let scenario = draw_scenario(
+            &profile,
+            &scenario_cfg,
+            seed,
+            first_step,
+            n_bus,
+            devices.n_ib_er(),
+        );
+        Ok(VvcEnv {
+            evaluator,
+            scenario_cfg,
+            n_bus,
+            n_ib_er: devices.n_ib_er(),
+            first_step,
+            n_steps: cfg.days * STEPS_PER_DAY,
+            seed,
+            t: 0,
+            q_prev: vec![0.0; m],
+            q_buf: vec![0.0; m],
+            obs: vec![0.0; 3 * n_bus + m],
+            space,
+            spec,
+            feed: Arc::new(Mutex::new(Current {
+                seed,
+                step: first_step,
+                scenario,
+            })),
+            profile,
+            last: None,
+        })
+    }
+
+    /// The handle a [`ModelBase`] reads the current scenario from.
+    pub fn feed(&self) -> ScenarioFeed {
+        Arc::clone(&self.feed)
+    }
+
+    /// Steps in one episode.
+    pub fn episode_steps(&self) -> usize {
+        self.n_steps
+    }
+
+    /// The AC evaluation of the last executed (or evaluated) action.
+    pub fn last_evaluation(&self) -> Option<&AcEvaluation> {
+        self.last.as_ref()
+    }
+
+    /// The scenario of the current state.
+    pub fn current(&self) -> Current {
+        self.feed
+            .lock()
+            .map(|c| c.clone())
+            .unwrap_or_else(|e| e.into_inner().clone())
+    }
+
+    fn publish(&mut self) {
+        let step = self.first_step + self.t;
+        let scenario = draw_scenario(
+            &self.profile,
+            &self.scenario_cfg,
+            self.seed,
+            step,
+            self.n_bus,
+            self.n_ib_er,
+        );
+        let mut cur = self.feed.lock().unwrap_or_else(|e| e.into_inner());
+        *cur = Current {
+            seed: self.seed,
+            step,
+            scenario,
+        };
+    }
+
+    /// Power flow of the current scenario with the devices at `q_prev`; fills `obs`.
+    fn observe(&mut self) -> Result<Vec<f32>, EnvError> {
+        let scenario = self.current().scenario;
+        let step = self.t;
+        self.evaluator
+            .evaluate(&scenario, &self.q_prev)
+            .map_err(|source| EnvError::PowerFlow { step, source })?;
+        let sol = self
+            .evaluator
+            .last_solution()
+            .expect("evaluate just succeeded");
+        let base = self.evaluator.network().base_mva;
+        let n = self.n_bus;
+        for i in 0..n {
+            self.obs[i] = (sol.p_inj_pu[i] * base) as f32;
+            self.obs[n + i] = (sol.q_inj_pu[i] * base) as f32;
+            self.obs[2 * n + i] = sol.vm_pu[i] as f32;
+        }
+        for (o, q) in self.obs[3 * n..].iter_mut().zip(&self.q_prev) {
+            *o = *q as f32;
+        }
+        Ok(self.obs.clone())
+    }
+
+    /// Checks and clips an action into `q_buf` (MVAr).
+    fn take_action(&mut self, action: &[f32]) -> Result<(), EnvError> {
+        let step = self.t;
+        if action.len() != self.q_buf.len() {
+            return Err(EnvError::Action {
+                step,
+                message: format!("{} values for {} devices", action.len(), self.q_buf.len()),
+            });
+        }
+        if let Some(k) = action.iter().position(|a| !a.is_finite()) {
+            return Err(EnvError::Action {
+                step,
+                message: format!("device {k} has Q = {}", action[k]),
+            });
+        }
+        for (k, (q, &a)) in self.q_buf.iter_mut().zip(action).enumerate() {
+            *q = (a.clamp(self.space.lo()[k], self.space.hi()[k])) as f64;
+        }
+        Ok(())
+    }
+
+    /// Reward components `[−loss MW, −violation p.u.]` of `q_buf` on the current scenario.
+    fn reward_of_action(&mut self) -> Result<Vec<f64>, EnvError> {
+        let scenario = self.current().scenario;
+        let step = self.t;
+        let ev = self
+            .evaluator
+            .evaluate(&scenario, &self.q_buf)
+            .map_err(|source| EnvError::PowerFlow { step, source })?;
+        self.last = Some(ev);
+        Ok(vec![-ev.loss_kw / 1e3, -ev.violation])
+    }
+}
+
+impl rdrl::Environment for VvcEnv {
+    type Error = EnvError;
+
+    fn observation_dim(&self) -> usize {
+        self.obs.len()
+    }
+
+    fn action_space(&self) -> &BoxSpace {
+        &self.space
+    }
+
+    fn reward_spec(&self) -> &RewardSpec {
+        &self.spec
+    }
+
+    fn reset(&mut self, seed: Option<u64>) -> Result<Vec<f32>, EnvError> {
+        if let Some(s) = seed {
+            self.seed = s;
+        }
+        self.t = 0;
+        self.q_prev.fill(0.0);
+        self.publish();
+        self.observe()
+    }
+
+    fn step(&mut self, action: &[f32]) -> Result<Step, EnvError> {
+        self.take_action(action)?;
+        let reward = self.reward_of_action()?;
+        self.q_prev.copy_from_slice(&self.q_buf);
+        self.t += 1;
+        let status = if self.t >= self.n_steps {
+            EpisodeStatus::Truncated
+        } else {
+            EpisodeStatus::Running
+        };
+        self.publish();
+        let obs = self.observe()?;
+        Ok(Step {
+            obs,
+            reward,
+            status,
+        })
+    }
+
+    fn evaluate(&mut self, action: &[f32]) -> Result<Option<Vec<f64>>, EnvError> {
+        self.take_action(action)?;
+        self.reward_of_action().map(Some)
+    }
+}

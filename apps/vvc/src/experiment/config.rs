@@ -1,0 +1,190 @@
+//! What one run is: a case, a method, a seed, and every tunable of the environment, the
+//! OPF, the learner and the training loop (serialised as the run's `config.toml`).
+
+use std::fmt;
+
+use rdrl::sac::SacConfig;
+use rdrl::trainer::TrainConfig;
+use serde::{Deserialize, Serialize};
+
+use crate::device::Device;
+use crate::environment::EnvConfig;
+use crate::opf::OpfConfig;
+
+/// The methods compared in the paper.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum Method {
+    /// Model-based optimisation on the accurate network: the ideal reference.
+    Mbo,
+    /// Model-based optimisation on the approximate network (branch r, x scaled).
+    Ambo,
+    /// Plain two-critic SAC: base at the centre of the box (Q = 0), `λ = 1`.
+    Drl,
+    /// Residual DRL on the AMBO base with residual scale `λ` (RDRL-E is `λ = 1`).
+    Rdrl {
+        /// Residual scale `λ ∈ (0, 1]`: `δ = λ (hi − lo) / 2`.
+        lambda: f64,
+    },
+    /// Boosting: a second residual stage of scale `lambda2` on a stored RDRL of scale `lambda1`.
+    Brdrl {
+        /// Scale of the first (stored RDRL) stage.
+        lambda1: f64,
+        /// Scale of the boosting stage.
+        lambda2: f64,
+    },
+}
+
+impl Method {
+    /// Short label used in run names, plots and tables (`rdrl-l0.5`, `brdrl-l0.5-0.2`).
+    pub fn label(&self) -> String {
+        match self {
+            Method::Mbo => "mbo".into(),
+            Method::Ambo => "ambo".into(),
+            Method::Drl => "drl".into(),
+            Method::Rdrl { lambda } => format!("rdrl-l{lambda}"),
+            Method::Brdrl { lambda1, lambda2 } => format!("brdrl-l{lambda1}-{lambda2}"),
+        }
+    }
+
+    /// Whether the method trains a learner.
+    pub fn learns(&self) -> bool {
+        !matches!(self, Method::Mbo | Method::Ambo)
+    }
+
+    /// Parses `mbo`, `ambo`, `drl`, `rdrl` (λ = `lambda`), `rdrl-e` (λ = 1) or `brdrl`
+    /// (λ1 = `lambda`, λ2 = `lambda2`).
+    pub fn parse(name: &str, lambda: f64, lambda2: f64) -> Result<Method, String> {
+        let m = match name {
+            "mbo" => Method::Mbo,
+            "ambo" => Method::Ambo,
+            "drl" => Method::Drl,
+            "rdrl" => Method::Rdrl { lambda },
+            "rdrl-e" => Method::Rdrl { lambda: 1.0 },
+            "brdrl" => Method::Brdrl {
+                lambda1: lambda,
+                lambda2,
+            },
+            other => {
+                return Err(format!(
+                    "unknown method `{other}` (mbo, ambo, drl, rdrl, rdrl-e, brdrl)"
+                ))
+            }
+        };
+        m.validate()?;
+        Ok(m)
+    }
+
+    /// Checks every `λ ∈ (0, 1]`.
+    pub fn validate(&self) -> Result<(), String> {
+        let check = |name: &str, l: f64| {
+            if l > 0.0 && l <= 1.0 {
+                Ok(())
+            } else {
+                Err(format!("{name} must be in (0, 1], got {l}"))
+            }
+        };
+        match *self {
+            Method::Rdrl { lambda } => check("lambda", lambda),
+            Method::Brdrl { lambda1, lambda2 } => {
+                check("lambda1", lambda1)?;
+                check("lambda2", lambda2)
+            }
+            _ => Ok(()),
+        }
+    }
+}
+
+impl fmt::Display for Method {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.label())
+    }
+}
+
+/// Everything one run needs. `train.total_steps` is derived from `env.days` and
+/// `train.seed` from `seed`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    /// Embedded case name or path to a MATPOWER file.
+    pub case: String,
+    /// The method.
+    pub method: Method,
+    /// Seed of scenarios, exploration, network initialisation and batch sampling.
+    pub seed: u64,
+    /// Days played and scenario settings.
+    #[serde(default)]
+    pub env: EnvConfig,
+    /// OPF and reward settings (`c_v`, voltage band, `rx_scale`).
+    #[serde(default)]
+    pub opf: OpfConfig,
+    /// Learner settings (two-critic SAC, `γ = 0` by default).
+    #[serde(default)]
+    pub sac: SacConfig,
+    /// Training-loop settings (`learning_starts`, updates per step, batch, buffer).
+    #[serde(default)]
+    pub train: TrainConfig,
+    /// Device placements; `None` takes the paper's for an embedded case.
+    #[serde(default)]
+    pub devices: Option<Vec<Device>>,
+    /// Profile CSV; `None` takes the embedded 401-day profile.
+    #[serde(default)]
+    pub profile: Option<String>,
+}
+
+impl RunConfig {
+    /// The paper's settings for `method` on `case` over `days` days.
+    pub fn paper(case: &str, method: Method, seed: u64, days: usize) -> RunConfig {
+        RunConfig {
+            case: case.to_string(),
+            method,
+            seed,
+            env: EnvConfig {
+                days,
+                ..EnvConfig::default()
+            },
+            opf: OpfConfig::default(),
+            sac: SacConfig::default(),
+            train: TrainConfig::default(),
+            devices: None,
+            profile: None,
+        }
+    }
+
+    /// The run's directory name: `<case>-<method>-s<seed>-d<days>`.
+    pub fn name(&self) -> String {
+        let case = std::path::Path::new(&self.case)
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| self.case.clone());
+        format!(
+            "{case}-{}-s{}-d{}",
+            self.method.label(),
+            self.seed,
+            self.env.days
+        )
+    }
+
+    /// Checks the method and the nested configurations.
+    pub fn validate(&self) -> Result<(), String> {
+        self.method.validate()?;
+        self.opf.validate().map_err(|e| e.to_string())?;
+        self.sac.validate().map_err(|e| e.to_string())?;
+        self.train.validate().map_err(|e| e.to_string())?;
+        if self.env.days == 0 {
+            return Err("env.days must be at least 1".into());
+        }
+        Ok(())
+    }
+
+    /// The configuration of the RDRL run a BRDRL run boosts (same everything, `λ1`).
+    pub fn first_stage(&self) -> Option<RunConfig> {
+        match self.method {
+            Method::Brdrl { lambda1, .. } => Some(RunConfig {
+                method: Method::Rdrl { lambda: lambda1 },
+                ..self.clone()
+            }),
+            _ => None,
+        }
+    }
+}

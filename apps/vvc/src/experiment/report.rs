@@ -1,0 +1,406 @@
+//! `report.md` and the figures of the paper's five simulations, merged from every
+//! finished run in a directory (one machine's or many shards').
+//!
+//! Figures per case (and training length), seeds averaged: test reward, loss and
+//! violation per day of MBO, AMBO, DRL, RDRL and BRDRL (the paper's Fig. "testing
+//! results"); the reward error `MBO − method` over the final days; DRL against RDRL-E and
+//! RDRL; the final reward error against `λ` for RDRL and BRDRL; critic losses against `λ`.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use super::config::Method;
+use super::io::{write_atomic, IoError};
+use super::plot::{line_chart, Chart, Series};
+use super::run::{DayRow, RunSummary, FINAL_DAYS};
+
+/// The paper's reductions of the final reward error relative to DRL (RDRL `λ = 0.5`,
+/// BRDRL `λ1 = 0.5, λ2 = 0.2`), per case.
+pub fn paper_reduction(case: &str, method: &Method) -> Option<f64> {
+    let k = ["case33bw", "case69", "case118zh"]
+        .iter()
+        .position(|c| *c == case)?;
+    match method {
+        Method::Rdrl { lambda } if *lambda == 0.5 => Some([0.44, 0.50, 0.75][k]),
+        Method::Brdrl { lambda1, lambda2 } if *lambda1 == 0.5 && *lambda2 == 0.2 => {
+            Some([0.81, 0.80, 0.78][k])
+        }
+        _ => None,
+    }
+}
+
+/// A report that could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    /// The directory holds no finished run.
+    #[error("{0}: no finished run (no */summary.json)")]
+    Empty(String),
+    /// A result file is unreadable.
+    #[error("{path}: {message}")]
+    Read {
+        /// The file.
+        path: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// Writing failed.
+    #[error(transparent)]
+    Io(#[from] IoError),
+    /// A figure could not be drawn.
+    #[error(transparent)]
+    Plot(#[from] super::plot::PlotError),
+}
+
+/// A finished run as read back from disk.
+struct Finished {
+    summary: RunSummary,
+    days: Vec<DayRow>,
+}
+
+/// All seeds of one method on one case: day-by-day means.
+struct MethodResult {
+    method: Method,
+    seeds: usize,
+    days: Vec<DayRow>,
+    steps_per_s: f64,
+    final_critic_loss: (Option<f64>, Option<f64>),
+}
+
+impl MethodResult {
+    fn curve(&self, f: fn(&DayRow) -> f64) -> Vec<(f64, f64)> {
+        self.days.iter().map(|d| (d.day as f64, f(d))).collect()
+    }
+    fn final_mean(&self, f: fn(&DayRow) -> f64) -> f64 {
+        let k = FINAL_DAYS.min(self.days.len());
+        self.days[self.days.len() - k..].iter().map(f).sum::<f64>() / k as f64
+    }
+}
+
+/// What [`write_report`] produced.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReportFiles {
+    /// `report.md`.
+    pub markdown: PathBuf,
+    /// The SVG figures.
+    pub figures: Vec<PathBuf>,
+}
+
+/// Reads every finished run under `dir` and writes `dir/report.md` and `dir/figures/*.svg`.
+pub fn write_report(dir: &Path) -> Result<ReportFiles, ReportError> {
+    let runs = read_runs(dir)?;
+    if runs.is_empty() {
+        return Err(ReportError::Empty(dir.display().to_string()));
+    }
+    // (case, days) → method label → runs of every seed.
+    let mut groups: BTreeMap<(String, usize), BTreeMap<String, Vec<Finished>>> = BTreeMap::new();
+    for r in runs {
+        groups
+            .entry((r.summary.case.clone(), r.summary.days))
+            .or_default()
+            .entry(r.summary.method.label())
+            .or_default()
+            .push(r);
+    }
+    let mut md = String::from("# Reproduction report\n\n");
+    let _ = writeln!(
+        md,
+        "Merged from the finished runs in `{}`. Rewards are `r_p + c_v r_v` summed over each day's 96 steps \
+         (test action: the deterministic policy on the training state), means over seeds and over the final \
+         {FINAL_DAYS} days (or all days of a shorter run). Reward error = MBO − method; reduction = 1 − \
+         error(method) / error(DRL).\n",
+        dir.display()
+    );
+    let mut figures = Vec::new();
+    for ((case, n_days), methods) in &groups {
+        let mut results: Vec<MethodResult> =
+            methods.values().map(|runs| merge_seeds(runs)).collect();
+        results.sort_by(|a, b| rank(&a.method).total_cmp(&rank(&b.method)));
+        let find = |m: &Method| results.iter().find(|r| &r.method == m);
+        let mbo = find(&Method::Mbo);
+        let drl = find(&Method::Drl);
+        let error = |r: &MethodResult| {
+            mbo.map(|m| m.final_mean(|d| d.test_reward) - r.final_mean(|d| d.test_reward))
+        };
+        let _ = writeln!(md, "## {case}, {n_days} days\n");
+        let _ = writeln!(
+            md,
+            "| method | seeds | reward/day | loss (kW) | violation/day | reward error | reduction vs DRL | paper | steps/s |\n|---|---|---|---|---|---|---|---|---|"
+        );
+        for r in &results {
+            let err = error(r);
+            let reduction = match (err, drl.and_then(error)) {
+                (Some(e), Some(d))
+                    if d.abs() > 1e-12 && r.method.learns() && r.method != Method::Drl =>
+                {
+                    format!("{:.0}%", 100.0 * (1.0 - e / d))
+                }
+                _ => "–".into(),
+            };
+            let paper = paper_reduction(case, &r.method)
+                .map_or("–".into(), |p| format!("{:.0}%", 100.0 * p));
+            let _ = writeln!(
+                md,
+                "| {} | {} | {:.4} | {:.3} | {:.5} | {} | {} | {} | {:.1} |",
+                r.method.label(),
+                r.seeds,
+                r.final_mean(|d| d.test_reward),
+                r.final_mean(|d| d.test_loss_kw),
+                r.final_mean(|d| d.test_violation),
+                err.map_or("–".into(), |e| format!("{e:.4}")),
+                reduction,
+                paper,
+                r.steps_per_s
+            );
+        }
+        md.push('\n');
+        let stem = format!("{case}-d{n_days}");
+        let fig_dir = dir.join("figures");
+        let main: Vec<&MethodResult> = [
+            Method::Mbo,
+            Method::Ambo,
+            Method::Drl,
+            Method::Rdrl { lambda: 0.5 },
+            Method::Brdrl {
+                lambda1: 0.5,
+                lambda2: 0.2,
+            },
+        ]
+        .iter()
+        .filter_map(find)
+        .collect();
+        let curves = |f: fn(&DayRow) -> f64| -> Vec<Series> {
+            main.iter()
+                .map(|r| Series {
+                    name: r.method.label(),
+                    points: r.curve(f),
+                })
+                .collect()
+        };
+        let mut draw = |file: String,
+                        title: String,
+                        x: &str,
+                        y: &str,
+                        series: Vec<Series>|
+         -> Result<(), ReportError> {
+            if series.iter().all(|s| s.points.is_empty()) {
+                return Ok(());
+            }
+            let path = fig_dir.join(&file);
+            line_chart(
+                &path,
+                &Chart {
+                    title: &title,
+                    x_label: x,
+                    y_label: y,
+                    series: &series,
+                },
+            )?;
+            let _ = writeln!(md, "![{title}](figures/{file})\n");
+            figures.push(path);
+            Ok(())
+        };
+        draw(
+            format!("{stem}-reward.svg"),
+            format!("{case}: test reward per day"),
+            "day",
+            "reward",
+            curves(|d| d.test_reward),
+        )?;
+        draw(
+            format!("{stem}-loss.svg"),
+            format!("{case}: mean active loss"),
+            "day",
+            "loss (kW)",
+            curves(|d| d.test_loss_kw),
+        )?;
+        draw(
+            format!("{stem}-violation.svg"),
+            format!("{case}: voltage violation per day"),
+            "day",
+            "violation (p.u.)",
+            curves(|d| d.test_violation),
+        )?;
+        if let Some(m) = mbo {
+            let error_curve = |r: &MethodResult, from: usize| Series {
+                name: r.method.label(),
+                points: r
+                    .days
+                    .iter()
+                    .zip(&m.days)
+                    .skip(from)
+                    .map(|(d, b)| (d.day as f64, b.test_reward - d.test_reward))
+                    .collect(),
+            };
+            let from = n_days.saturating_sub(FINAL_DAYS);
+            let finals: Vec<Series> = main
+                .iter()
+                .filter(|r| r.method != Method::Mbo)
+                .map(|r| error_curve(r, from))
+                .collect();
+            draw(
+                format!("{stem}-reward-error.svg"),
+                format!("{case}: reward error, final days"),
+                "day",
+                "MBO − method",
+                finals,
+            )?;
+            let e_cmp: Vec<Series> = [
+                Method::Drl,
+                Method::Rdrl { lambda: 1.0 },
+                Method::Rdrl { lambda: 0.5 },
+            ]
+            .iter()
+            .filter_map(find)
+            .map(|r| error_curve(r, 0))
+            .collect();
+            draw(
+                format!("{stem}-rdrl-e.svg"),
+                format!("{case}: DRL, RDRL-E (λ=1), RDRL (λ=0.5)"),
+                "day",
+                "MBO − method",
+                e_cmp,
+            )?;
+            let sweep = |boost: bool| -> Series {
+                let mut pts: Vec<(f64, f64)> = results
+                    .iter()
+                    .filter_map(|r| match (r.method, boost) {
+                        (Method::Rdrl { lambda }, false) => Some((lambda, r)),
+                        (Method::Brdrl { lambda1, lambda2 }, true) if lambda2 == 0.2 => {
+                            Some((lambda1, r))
+                        }
+                        _ => None,
+                    })
+                    .filter_map(|(l, r)| error(r).map(|e| (l, e)))
+                    .collect();
+                pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+                Series {
+                    name: if boost { "BRDRL (λ2 = 0.2)" } else { "RDRL" }.into(),
+                    points: pts,
+                }
+            };
+            let lambda_series = vec![sweep(false), sweep(true)];
+            if lambda_series.iter().any(|s| s.points.len() > 2) {
+                draw(
+                    format!("{stem}-lambda-sweep.svg"),
+                    format!("{case}: final reward error against λ"),
+                    "λ (λ1 for BRDRL)",
+                    "MBO − method",
+                    lambda_series,
+                )?;
+            }
+        }
+        let mut critic: Vec<(f64, f64, f64)> = results
+            .iter()
+            .filter_map(|r| match (r.method, r.final_critic_loss) {
+                (Method::Rdrl { lambda }, (Some(p), Some(v))) => Some((lambda, p, v)),
+                _ => None,
+            })
+            .collect();
+        critic.sort_by(|a, b| a.0.total_cmp(&b.0));
+        if critic.len() > 2 {
+            let s = vec![
+                Series {
+                    name: "loss critic".into(),
+                    points: critic.iter().map(|c| (c.0, c.1)).collect(),
+                },
+                Series {
+                    name: "violation critic".into(),
+                    points: critic.iter().map(|c| (c.0, c.2)).collect(),
+                },
+            ];
+            draw(
+                format!("{stem}-critic-loss.svg"),
+                format!("{case}: RDRL critic loss against λ"),
+                "λ",
+                "final critic loss (MSE)",
+                s,
+            )?;
+        }
+    }
+    let markdown = dir.join("report.md");
+    write_atomic(&markdown, md.as_bytes())?;
+    Ok(ReportFiles { markdown, figures })
+}
+
+/// Table order: MBO, AMBO, DRL, RDRL by λ, BRDRL by λ1.
+fn rank(m: &Method) -> f64 {
+    match *m {
+        Method::Mbo => 0.0,
+        Method::Ambo => 1.0,
+        Method::Drl => 2.0,
+        Method::Rdrl { lambda } => 3.0 + lambda / 2.0,
+        Method::Brdrl { lambda1, lambda2 } => 4.0 + lambda1 / 2.0 + lambda2 / 100.0,
+    }
+}
+
+/// Every `*/summary.json` with its `days.csv`.
+fn read_runs(dir: &Path) -> Result<Vec<Finished>, ReportError> {
+    let read_err = |path: &Path, message: String| ReportError::Read {
+        path: path.display().to_string(),
+        message,
+    };
+    let entries = std::fs::read_dir(dir).map_err(|e| read_err(dir, e.to_string()))?;
+    let mut paths: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.join("summary.json").is_file())
+        .collect();
+    paths.sort();
+    let mut runs = Vec::new();
+    for p in paths {
+        let sp = p.join("summary.json");
+        let text = std::fs::read_to_string(&sp).map_err(|e| read_err(&sp, e.to_string()))?;
+        let summary: RunSummary =
+            serde_json::from_str(&text).map_err(|e| read_err(&sp, e.to_string()))?;
+        let dp = p.join("days.csv");
+        let mut reader = csv::Reader::from_path(&dp).map_err(|e| read_err(&dp, e.to_string()))?;
+        let days = reader
+            .deserialize()
+            .collect::<Result<Vec<DayRow>, _>>()
+            .map_err(|e| read_err(&dp, e.to_string()))?;
+        runs.push(Finished { summary, days });
+    }
+    Ok(runs)
+}
+
+/// Day-by-day means over the seeds of one method (over the days all seeds have).
+fn merge_seeds(runs: &[Finished]) -> MethodResult {
+    let n = runs.len() as f64;
+    let len = runs.iter().map(|r| r.days.len()).min().unwrap_or(0);
+    let mean =
+        |i: usize, f: fn(&DayRow) -> f64| runs.iter().map(|r| f(&r.days[i])).sum::<f64>() / n;
+    let mean_opt = |f: fn(&DayRow) -> Option<f64>| -> Vec<Option<f64>> {
+        (0..len)
+            .map(|i| {
+                let v: Vec<f64> = runs.iter().filter_map(|r| f(&r.days[i])).collect();
+                (v.len() == runs.len()).then(|| v.iter().sum::<f64>() / n)
+            })
+            .collect()
+    };
+    let (cp, cv) = (mean_opt(|d| d.critic_loss_p), mean_opt(|d| d.critic_loss_v));
+    let days = (0..len)
+        .map(|i| DayRow {
+            day: i,
+            train_reward: mean(i, |d| d.train_reward),
+            test_reward: mean(i, |d| d.test_reward),
+            test_loss_kw: mean(i, |d| d.test_loss_kw),
+            test_violation: mean(i, |d| d.test_violation),
+            critic_loss_p: cp[i],
+            critic_loss_v: cv[i],
+        })
+        .collect();
+    let avg_opt = |f: fn(&RunSummary) -> Option<f64>| {
+        let v: Vec<f64> = runs.iter().filter_map(|r| f(&r.summary)).collect();
+        (v.len() == runs.len()).then(|| v.iter().sum::<f64>() / n)
+    };
+    MethodResult {
+        method: runs[0].summary.method,
+        seeds: runs.len(),
+        days,
+        steps_per_s: runs.iter().map(|r| r.summary.steps_per_s).sum::<f64>() / n,
+        final_critic_loss: (
+            avg_opt(|s| s.final_critic_loss_p),
+            avg_opt(|s| s.final_critic_loss_v),
+        ),
+    }
+}
