@@ -1,3 +1,5 @@
 //! The VVC application: profiles, scenarios, the environment and the experiments.
 
+mod env;
 mod profile;
+mod runner;

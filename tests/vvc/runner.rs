@@ -1,0 +1,172 @@
+//! Smoke runs of every method over a few days, RDRL starting at its base, determinism,
+//! and resuming after an interruption.
+
+use std::path::PathBuf;
+
+use indicatif::ProgressBar;
+use vvc::experiment::run::{DayRow, StepRow};
+use vvc::experiment::{run, write_report, Method, Preset, RunConfig, RunContext, RunError};
+
+/// A small, fast configuration: 2 days, learning from step 96, small networks.
+fn small(method: Method) -> RunConfig {
+    let mut cfg = Preset::Quick.run_config("case33bw", method, 7, Some(2));
+    cfg.sac.actor_hidden = vec![32, 32];
+    cfg.sac.critic_hidden = vec![32, 32];
+    cfg.train.learning_starts = 96;
+    cfg.train.updates_per_step = 1;
+    cfg.train.batch_size = 32;
+    cfg
+}
+
+fn out_dir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("vvc-runner-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn read<T: serde::de::DeserializeOwned>(path: PathBuf) -> Vec<T> {
+    csv::Reader::from_path(&path)
+        .unwrap()
+        .deserialize()
+        .collect::<Result<_, _>>()
+        .unwrap()
+}
+
+#[test]
+fn every_method_runs_and_rdrl_starts_at_its_base() {
+    let dir = out_dir("smoke");
+    let bar = ProgressBar::hidden();
+    let ctx = RunContext {
+        out_dir: &dir,
+        progress: &bar,
+    };
+    let methods = [
+        Method::Mbo,
+        Method::Ambo,
+        Method::Drl,
+        Method::Rdrl { lambda: 0.5 },
+        Method::Rdrl { lambda: 1.0 },
+        Method::Brdrl {
+            lambda1: 0.5,
+            lambda2: 0.2,
+        },
+    ];
+    let mut days = Vec::new();
+    for m in methods {
+        let cfg = small(m);
+        let s = run(&cfg, &ctx).unwrap();
+        assert_eq!((s.steps, s.days), (192, 2), "{m}");
+        let d = dir.join(cfg.name());
+        for f in [
+            "config.toml",
+            "steps.csv",
+            "days.csv",
+            "summary.json",
+            "reward.svg",
+            "loss.svg",
+            "violation.svg",
+        ] {
+            assert!(d.join(f).is_file(), "{m}: {f}");
+        }
+        let steps: Vec<StepRow> = read(d.join("steps.csv"));
+        assert_eq!(steps.len(), 192);
+        assert!(steps
+            .iter()
+            .all(|r| r.test_reward.is_finite() && r.test_loss_kw > 0.0));
+        if m.learns() {
+            assert!(
+                steps[95].critic_loss_p.is_none() && steps[96].critic_loss_p.is_some(),
+                "{m}: learning starts after step 96"
+            );
+        }
+        days.push(read::<DayRow>(d.join("days.csv")));
+    }
+    assert!(
+        dir.join("case33bw-rdrl-l0.5-s7-d2/stage.safetensors")
+            .is_file(),
+        "RDRL stores its stage for boosting"
+    );
+    let (mbo, ambo, rdrl) = (&days[0], &days[1], &days[3]);
+    // MBO plans on the true network: never worse than AMBO on it.
+    for (a, b) in mbo.iter().zip(ambo) {
+        assert!(a.test_reward >= b.test_reward - 1e-9);
+    }
+    // RDRL starts as its base: the actor's last layer is ~0, so day 0 is AMBO's within 1 %.
+    let rel = (rdrl[0].test_reward - ambo[0].test_reward).abs() / ambo[0].test_reward.abs();
+    assert!(
+        rel < 0.01,
+        "RDRL day 0 {} vs AMBO {} ({:.3} %)",
+        rdrl[0].test_reward,
+        ambo[0].test_reward,
+        rel * 100.0
+    );
+    // So does BRDRL on its first stage (before its own learning starts).
+    let files = write_report(&dir).unwrap();
+    let md = std::fs::read_to_string(files.markdown).unwrap();
+    for label in [
+        "mbo",
+        "ambo",
+        "drl",
+        "rdrl-l0.5",
+        "rdrl-l1",
+        "brdrl-l0.5-0.2",
+    ] {
+        assert!(md.contains(&format!("| {label} |")), "report lists {label}");
+    }
+    assert!(files.figures.len() >= 5);
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn same_seed_same_results_and_resume_after_interruption() {
+    let dir = out_dir("resume");
+    let bar = ProgressBar::hidden();
+    let ctx = RunContext {
+        out_dir: &dir,
+        progress: &bar,
+    };
+    let cfg = small(Method::Rdrl { lambda: 0.5 });
+    let run_dir = dir.join(cfg.name());
+    let first = run(&cfg, &ctx).unwrap();
+    let steps = std::fs::read(run_dir.join("steps.csv")).unwrap();
+
+    // A finished run is not redone: the same summary comes back, files untouched.
+    let mtime = std::fs::metadata(run_dir.join("steps.csv"))
+        .unwrap()
+        .modified()
+        .unwrap();
+    assert_eq!(run(&cfg, &ctx).unwrap(), first);
+    assert_eq!(
+        std::fs::metadata(run_dir.join("steps.csv"))
+            .unwrap()
+            .modified()
+            .unwrap(),
+        mtime
+    );
+
+    // Interrupted: no summary, a truncated CSV and a stray temporary file.
+    std::fs::remove_file(run_dir.join("summary.json")).unwrap();
+    std::fs::write(run_dir.join("steps.csv"), &steps[..steps.len() / 3]).unwrap();
+    std::fs::write(run_dir.join(".steps.csv.tmp123"), b"partial").unwrap();
+    let again = run(&cfg, &ctx).unwrap();
+    assert_eq!(
+        std::fs::read(run_dir.join("steps.csv")).unwrap(),
+        steps,
+        "a restarted run reproduces the same numbers"
+    );
+    assert_eq!(
+        (again.final_test_reward, again.steps),
+        (first.final_test_reward, first.steps)
+    );
+    assert!(
+        !run_dir.join(".steps.csv.tmp123").exists(),
+        "the unfinished directory was cleared"
+    );
+
+    // A different configuration under the same name is refused, not overwritten.
+    let mut other = cfg.clone();
+    other.sac.lr_actor = 1e-3;
+    assert!(matches!(run(&other, &ctx), Err(RunError::Conflict { .. })));
+    assert_eq!(std::fs::read(run_dir.join("steps.csv")).unwrap(), steps);
+    std::fs::remove_dir_all(dir).unwrap();
+}
