@@ -266,9 +266,13 @@ pub fn write_report(dir: &Path) -> Result<ReportFiles, ReportError> {
                     .iter()
                     .filter_map(|r| match (r.method, boost) {
                         (Method::Rdrl { lambda }, false) => Some((lambda, r)),
-                        (Method::Brdrl { lambda1, lambda2 }, true) if lambda2 == 0.2 => {
-                            Some((lambda1, r))
-                        }
+                        (
+                            Method::Brdrl {
+                                lambda1,
+                                lambda2: 0.2,
+                            },
+                            true,
+                        ) => Some((lambda1, r)),
                         _ => None,
                     })
                     .filter_map(|(l, r)| error(r).map(|e| (l, e)))

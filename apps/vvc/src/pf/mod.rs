@@ -244,9 +244,13 @@ impl PowerFlow {
             *s = C64::new(p, q);
         }
         let (mut vm, mut va) = (self.vm.clone(), self.va.clone());
-        for i in 0..n {
-            if self.net.kinds[i] != BusKind::Pq {
-                vm[i] = self.net.vm_setpoint_pu[i];
+        for ((v, kind), set) in vm
+            .iter_mut()
+            .zip(&self.net.kinds)
+            .zip(&self.net.vm_setpoint_pu)
+        {
+            if *kind != BusKind::Pq {
+                *v = *set;
             }
         }
         let done = self.newton.run(

@@ -147,8 +147,8 @@ impl Newton {
         }
         self.ybus.mul(&self.v, &mut self.current);
         let mut norm = 0.0f64;
-        for i in 0..self.v.len() {
-            let ds = self.v[i] * self.current[i].conj() - s_spec[i];
+        for (i, spec) in s_spec.iter().enumerate() {
+            let ds = self.v[i] * self.current[i].conj() - spec;
             if self.p_row[i] != NONE {
                 self.rhs[self.p_row[i]] = ds.re;
                 norm = norm.max(ds.re.abs());
