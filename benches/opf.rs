@@ -1,7 +1,8 @@
 //! OPF benches, per embedded case: one warm OPF solve per step (the problem and its
 //! clarabel solver kept, only `b` updated; two scenarios a step apart alternated), the
 //! same solve with the problem rebuilt from scratch each time (what `update_b` saves),
-//! and one AMBO step with its AC evaluation on the accurate network.
+//! one AMBO step with its AC evaluation on the accurate network, and (33-bus) one solve
+//! of the overvoltage stress case that needs the repair.
 
 use std::time::Duration;
 
@@ -44,6 +45,13 @@ fn bench_opf(c: &mut Criterion) {
                 opf.solve(&steps[1]).expect("solves")
             })
         });
+        if name == "case33bw" {
+            // The overvoltage stress case: relaxed solve, inexact, sequential repair.
+            let stress = Scenario::uniform(&net, &devices, 0.3, 4.5);
+            group.bench_function(BenchmarkId::new("repair", name), |b| {
+                b.iter(|| opf.solve(&stress).expect("solves"))
+            });
+        }
         let mut ambo = ModelBasedPolicy::ambo(&net, &devices, &config).expect("ambo");
         group.bench_function(BenchmarkId::new("ambo_step", name), |b| {
             b.iter(|| {

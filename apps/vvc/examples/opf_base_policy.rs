@@ -10,9 +10,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // ANCHOR: setup
     let net = Network::from_case(&load_case("case33bw")?)?;
     let devices = DeviceSet::paper_default(&net).expect("paper placement")?;
-    let config = OpfConfig::default(); // c_v = 50, band 0.95-1.05 p.u., soft
+    // c_v = 50 MW per p.u. of violation, soft band 0.95-1.05 p.u.
+    let config = OpfConfig::default();
     let mut mbo = ModelBasedPolicy::mbo(&net, &devices, &config)?;
-    let mut ambo = ModelBasedPolicy::ambo(&net, &devices, &config)?; // r, x × 1.5
+    // AMBO optimises on the network with every branch's r and x × 1.5.
+    let mut ambo = ModelBasedPolicy::ambo(&net, &devices, &config)?;
     // ANCHOR_END: setup
 
     // ANCHOR: step
@@ -21,7 +23,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let out = policy.act_and_evaluate(&scenario)?;
         println!(
             "{name:4}: Q = {:?} MVAr, path {:?}, model loss {:.3} kW, fictitious {:.1e} kW",
-            out.solution.q_mvar.iter().map(|q| (q * 1e4).round() / 1e4).collect::<Vec<_>>(),
+            out.solution
+                .q_mvar
+                .iter()
+                .map(|q| (q * 1e4).round() / 1e4)
+                .collect::<Vec<_>>(),
             out.solution.path,
             out.solution.model_loss_kw,
             out.solution.fictitious_loss_kw,
