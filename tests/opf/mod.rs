@@ -362,3 +362,32 @@ fn paper_devices_and_injection_convention() {
     let err = DeviceSet::for_network(&net, &[Device::paper_svg(1)]).unwrap_err();
     assert!(matches!(err, DeviceError::NotPqBus { bus_number: 1, .. }));
 }
+
+#[test]
+fn failed_repair_falls_back_to_the_linear_upper_band() {
+    let (net, devices) = setup("case33bw");
+    // One Newton step cannot converge, so every repair power flow fails.
+    let mut config = OpfConfig::default();
+    config.pf.max_iterations = 1;
+    let sc = stress(&net, &devices);
+    let sol = Opf::new(&net, &devices, &config)
+        .unwrap()
+        .solve(&sc)
+        .unwrap();
+    assert_eq!(sol.path, SolutionPath::LinearFallback);
+    assert!(sol.relaxed_fictitious_loss_kw > 10.0);
+    assert!(sol.fictitious_loss_kw.abs() <= 1e-3);
+    for (v, (lo, hi)) in sol.q_mvar.iter().zip(devices.q_bounds_mvar()) {
+        assert!(*v >= lo - 1e-7 && *v <= hi + 1e-7);
+    }
+    // Conservative but sane: evaluated with a working power flow, it beats the relaxed Q.
+    let mut ac = AcEvaluator::new(&net, &devices, &OpfConfig::default()).unwrap();
+    let mut relaxed_opf = Opf::new(&net, &devices, &OpfConfig::default()).unwrap();
+    let relaxed = relaxed_opf.solve_relaxed(&sc).unwrap();
+    let fallback_obj = ac.evaluate(&sc, &sol.q_mvar).unwrap().objective_mw;
+    let relaxed_obj = ac.evaluate(&sc, &relaxed.q_mvar).unwrap().objective_mw;
+    assert!(
+        fallback_obj < relaxed_obj,
+        "{fallback_obj} vs {relaxed_obj}"
+    );
+}
