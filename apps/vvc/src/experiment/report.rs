@@ -64,6 +64,7 @@ struct MethodResult {
     seeds: usize,
     days: Vec<DayRow>,
     steps_per_s: f64,
+    steps_per_s_learning: Option<f64>,
     final_critic_loss: (Option<f64>, Option<f64>),
 }
 
@@ -125,7 +126,7 @@ pub fn write_report(dir: &Path) -> Result<ReportFiles, ReportError> {
         let _ = writeln!(md, "## {case}, {n_days} days\n");
         let _ = writeln!(
             md,
-            "| method | seeds | reward/day | loss (kW) | violation/day | reward error | reduction vs DRL | paper | steps/s |\n|---|---|---|---|---|---|---|---|---|"
+            "| method | seeds | reward/day | loss (kW) | violation/day | reward error | reduction vs DRL | paper | steps/s | steps/s learning |\n|---|---|---|---|---|---|---|---|---|---|"
         );
         for r in &results {
             let err = error(r);
@@ -141,7 +142,7 @@ pub fn write_report(dir: &Path) -> Result<ReportFiles, ReportError> {
                 .map_or("–".into(), |p| format!("{:.0}%", 100.0 * p));
             let _ = writeln!(
                 md,
-                "| {} | {} | {:.4} | {:.3} | {:.5} | {} | {} | {} | {:.1} |",
+                "| {} | {} | {:.4} | {:.3} | {:.5} | {} | {} | {} | {:.1} | {} |",
                 r.method.label(),
                 r.seeds,
                 r.final_mean(|d| d.test_reward),
@@ -150,7 +151,9 @@ pub fn write_report(dir: &Path) -> Result<ReportFiles, ReportError> {
                 err.map_or("–".into(), |e| format!("{e:.4}")),
                 reduction,
                 paper,
-                r.steps_per_s
+                r.steps_per_s,
+                r.steps_per_s_learning
+                    .map_or("–".into(), |v| format!("{v:.1}"))
             );
         }
         md.push('\n');
@@ -402,6 +405,7 @@ fn merge_seeds(runs: &[Finished]) -> MethodResult {
         seeds: runs.len(),
         days,
         steps_per_s: runs.iter().map(|r| r.summary.steps_per_s).sum::<f64>() / n,
+        steps_per_s_learning: avg_opt(|s| s.steps_per_s_learning),
         final_critic_loss: (
             avg_opt(|s| s.final_critic_loss_p),
             avg_opt(|s| s.final_critic_loss_v),

@@ -136,6 +136,10 @@ pub struct RunSummary {
     pub wall_s: f64,
     /// Environment steps per second.
     pub steps_per_s: f64,
+    /// Steps per second before learning starts (environment, base policy, tests).
+    pub steps_per_s_before_learning: Option<f64>,
+    /// Steps per second once learning has started (with `updates_per_step` updates each).
+    pub steps_per_s_learning: Option<f64>,
     /// Test reward of day 0 (Σ over its steps).
     pub first_day_test_reward: f64,
     /// Mean daily test reward over the final days.
@@ -203,8 +207,8 @@ pub fn run(cfg: &RunConfig, ctx: &RunContext<'_>) -> Result<RunSummary, RunError
         message,
     })?;
     let started = Instant::now();
-    let rows = match cfg.method {
-        Method::Mbo | Method::Ambo => model_based_rows(cfg, &setup, ctx)?,
+    let (rows, rates) = match cfg.method {
+        Method::Mbo | Method::Ambo => (model_based_rows(cfg, &setup, ctx)?, (None, None)),
         _ => learning_rows(cfg, &setup, ctx, &dir)?,
     };
     let wall_s = started.elapsed().as_secs_f64();
@@ -212,7 +216,11 @@ pub fn run(cfg: &RunConfig, ctx: &RunContext<'_>) -> Result<RunSummary, RunError
     write_csv(&dir.join("steps.csv"), &rows)?;
     write_csv(&dir.join("days.csv"), &days)?;
     plot_run(&dir, &name, &days)?;
-    let summary = summarise(cfg, &setup.net.name, &rows, &days, wall_s);
+    let mut summary = summarise(cfg, &setup.net.name, &rows, &days, wall_s);
+    (
+        summary.steps_per_s_before_learning,
+        summary.steps_per_s_learning,
+    ) = rates;
     write_json(&dir.join("summary.json"), &summary)?;
     Ok(summary)
 }
@@ -354,10 +362,29 @@ fn model_based_rows(
         .collect())
 }
 
-/// Collects the trainer's per-step records as [`StepRow`]s and advances the progress bar.
+/// Collects the trainer's per-step records as [`StepRow`]s, times the steps before and
+/// after learning starts, and advances the progress bar.
 struct Recorder<'a> {
     rows: Vec<StepRow>,
     progress: &'a ProgressBar,
+    started: Instant,
+    /// Time and step count when the first update was recorded.
+    learning_from: Option<(Instant, usize)>,
+}
+
+impl Recorder<'_> {
+    /// `(steps/s before learning, steps/s while learning)`.
+    fn rates(&self) -> (Option<f64>, Option<f64>) {
+        let now = Instant::now();
+        let rate = |n: usize, from: Instant, to: Instant| {
+            let s = to.duration_since(from).as_secs_f64();
+            (n > 0 && s > 0.0).then(|| n as f64 / s)
+        };
+        match self.learning_from {
+            Some((t, k)) => (rate(k, self.started, t), rate(self.rows.len() - k, t, now)),
+            None => (rate(self.rows.len(), self.started, now), None),
+        }
+    }
 }
 
 impl MetricsSink for Recorder<'_> {
@@ -384,17 +411,23 @@ impl MetricsSink for Recorder<'_> {
             alpha: stats.map(|u| u.alpha),
             entropy: stats.map(|u| u.entropy),
         });
+        if rec.update.is_some() && self.learning_from.is_none() {
+            self.learning_from = Some((Instant::now(), self.rows.len() - 1));
+        }
         self.progress.inc(1);
         Ok(())
     }
 }
+
+/// Steps per second before and during learning.
+type Rates = (Option<f64>, Option<f64>);
 
 fn learning_rows(
     cfg: &RunConfig,
     setup: &Setup,
     ctx: &RunContext<'_>,
     dir: &Path,
-) -> Result<Vec<StepRow>, RunError> {
+) -> Result<(Vec<StepRow>, Rates), RunError> {
     let name = cfg.name();
     let setup_err = |message: String| RunError::Setup {
         run: name.clone(),
@@ -418,6 +451,8 @@ fn learning_rows(
     let mut recorder = Recorder {
         rows: Vec::with_capacity(train_cfg.total_steps as usize),
         progress: ctx.progress,
+        started: Instant::now(),
+        learning_from: None,
     };
     let ambo_base = |env: &VvcEnv| -> Result<ModelBase, RunError> {
         let table = action_table(cfg, setup, Method::Ambo, ctx)?;
@@ -475,7 +510,8 @@ fn learning_rows(
         }
         Method::Mbo | Method::Ambo => unreachable!("model-based methods do not train"),
     }
-    Ok(recorder.rows)
+    let rates = recorder.rates();
+    Ok((recorder.rows, rates))
 }
 
 /// Trains one residual stage with a fresh two-critic SAC and returns its actor.
@@ -552,6 +588,8 @@ fn summarise(
         steps: rows.len() as u64,
         wall_s,
         steps_per_s: rows.len() as f64 / wall_s.max(1e-9),
+        steps_per_s_before_learning: None,
+        steps_per_s_learning: None,
         first_day_test_reward: days.first().map_or(0.0, |d| d.test_reward),
         final_test_reward: mean(|d| d.test_reward),
         final_test_loss_kw: mean(|d| d.test_loss_kw),
