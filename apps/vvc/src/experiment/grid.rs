@@ -28,6 +28,8 @@ pub struct GridSpec {
     pub days: Option<usize>,
     /// Include the λ sweep (0.1 … 1.0) of RDRL and BRDRL.
     pub sweep: bool,
+    /// A profile CSV instead of the embedded one.
+    pub profile: Option<String>,
 }
 
 /// One unit of work: runs executed in order by one worker.
@@ -56,7 +58,10 @@ pub fn sweep_lambdas() -> Vec<f64> {
 
 /// The units of a grid, model-based first, in a fixed order.
 pub fn units(spec: &GridSpec) -> Vec<Unit> {
-    let cfg = |case: &str, m: Method, seed: u64| spec.preset.run_config(case, m, seed, spec.days);
+    let cfg = |case: &str, m: Method, seed: u64| RunConfig {
+        profile: spec.profile.clone(),
+        ..spec.preset.run_config(case, m, seed, spec.days)
+    };
     let lambdas = if spec.sweep {
         sweep_lambdas()
     } else {

@@ -35,6 +35,10 @@ pub struct Args {
     /// Run only slice K of N of the grid (1-based, e.g. a Slurm array task); merge with `vvc report`.
     #[arg(long)]
     shard: Option<String>,
+    /// A load/generation profile CSV (columns `load`, `gen`; 96 rows a day) instead of the
+    /// embedded 401-day profile.
+    #[arg(long)]
+    profile: Option<String>,
     /// Output directory.
     #[arg(long, default_value = "runs")]
     out: PathBuf,
@@ -48,6 +52,7 @@ pub fn run_cmd(args: &Args) -> Result<()> {
         preset: args.preset,
         days: args.days,
         sweep: args.sweep.unwrap_or(args.preset == Preset::Paper),
+        profile: args.profile.clone(),
     };
     let mut todo = units(&spec);
     if let Some(s) = &args.shard {

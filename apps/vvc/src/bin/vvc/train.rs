@@ -35,6 +35,10 @@ pub struct Args {
     /// flags above.
     #[arg(long)]
     config: Option<PathBuf>,
+    /// A load/generation profile CSV (columns `load`, `gen`; 96 rows a day) instead of the
+    /// embedded 401-day profile.
+    #[arg(long)]
+    profile: Option<String>,
     /// Output directory.
     #[arg(long, default_value = "runs")]
     out: PathBuf,
@@ -52,8 +56,12 @@ pub fn run_cmd(args: &Args) -> Result<()> {
         None => {
             let method = Method::parse(&args.method, args.lambda, args.lambda2)
                 .map_err(anyhow::Error::msg)?;
-            args.preset
-                .run_config(&args.case, method, args.seed, args.days)
+            RunConfig {
+                profile: args.profile.clone(),
+                ..args
+                    .preset
+                    .run_config(&args.case, method, args.seed, args.days)
+            }
         }
     };
     cfg.validate().map_err(anyhow::Error::msg)?;
