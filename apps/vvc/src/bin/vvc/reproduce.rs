@@ -60,7 +60,12 @@ pub fn run_cmd(args: &Args) -> Result<()> {
         todo = shard(todo, k, n);
     }
     let total: u64 = todo.iter().map(|u| u.steps()).sum();
-    let runs: usize = todo.iter().map(|u| u.runs.len()).sum();
+    // A boost's first stage is a run of its own.
+    let runs: usize = todo
+        .iter()
+        .flat_map(|u| &u.runs)
+        .map(|r| 1 + usize::from(r.first_stage().is_some()))
+        .sum();
     eprintln!(
         "{runs} runs in {} units on {} jobs → {}",
         todo.len(),
@@ -79,8 +84,9 @@ pub fn run_cmd(args: &Args) -> Result<()> {
     );
     bar.finish_and_clear();
     eprintln!(
-        "{} runs finished in {:.1} s",
+        "{} of {} units finished in {:.1} s",
         summaries.len(),
+        todo.len(),
         started.elapsed().as_secs_f64()
     );
     for e in &errors {
