@@ -13,7 +13,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let case = load_case(&name)?;
     let net = Network::from_case(&case)?;
     let tree = net.check_radial()?; // the in-service branches form a spanning tree
-    println!("{}: {} buses, tree depth order starts {:?}", net.name, net.n_bus(), &tree.order[..4]);
+    println!(
+        "{}: {} buses, tree depth order starts {:?}",
+        net.name,
+        net.n_bus(),
+        &tree.order[..4]
+    );
 
     // The workspace keeps Y, the Jacobian pattern and its symbolic LU for this network.
     let mut pf = PowerFlow::new(&net)?;
