@@ -43,6 +43,9 @@ pub struct ActionTable {
     pub first_step: usize,
     /// One row per step from `first_step`.
     pub rows: Vec<TableRow>,
+    /// Wall time of computing the table (OPF solves and AC evaluations), seconds.
+    #[serde(default)]
+    pub compute_s: f64,
 }
 
 impl ActionTable {
@@ -60,6 +63,7 @@ impl ActionTable {
     ) -> Result<ActionTable, OpfError> {
         let n_bus = policy.evaluator_mut().network().n_bus();
         let n_ib_er = policy.evaluator_mut().devices().n_ib_er();
+        let started = std::time::Instant::now();
         let mut rows = Vec::with_capacity(n_steps);
         for t in first_step..first_step + n_steps {
             let scenario = draw_scenario(profile, scenario_cfg, seed, t, n_bus, n_ib_er);
@@ -78,6 +82,7 @@ impl ActionTable {
             seed,
             first_step,
             rows,
+            compute_s: started.elapsed().as_secs_f64(),
         })
     }
 

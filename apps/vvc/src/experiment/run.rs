@@ -134,7 +134,8 @@ pub struct RunSummary {
     pub steps: u64,
     /// Wall time, seconds (of this run alone, excluding any first stage it needed).
     pub wall_s: f64,
-    /// Environment steps per second.
+    /// Environment steps per second (model-based methods: the rate at which their action
+    /// table was computed, one OPF solve and one AC evaluation per step).
     pub steps_per_s: f64,
     /// Steps per second before learning starts (environment, base policy, tests).
     pub steps_per_s_before_learning: Option<f64>,
@@ -208,7 +209,7 @@ pub fn run(cfg: &RunConfig, ctx: &RunContext<'_>) -> Result<RunSummary, RunError
     })?;
     let started = Instant::now();
     let (rows, rates) = match cfg.method {
-        Method::Mbo | Method::Ambo => (model_based_rows(cfg, &setup, ctx)?, (None, None)),
+        Method::Mbo | Method::Ambo => model_based_rows(cfg, &setup, ctx)?,
         _ => learning_rows(cfg, &setup, ctx, &dir)?,
     };
     let wall_s = started.elapsed().as_secs_f64();
@@ -330,15 +331,19 @@ fn fnv1a(bytes: &[u8]) -> u64 {
     })
 }
 
+/// The steps of a model-based method, read from its action table, and the table's own
+/// rate (OPF solve plus AC evaluation per step), which a cached table does not show in
+/// the run's wall time.
 fn model_based_rows(
     cfg: &RunConfig,
     setup: &Setup,
     ctx: &RunContext<'_>,
-) -> Result<Vec<StepRow>, RunError> {
+) -> Result<(Vec<StepRow>, Rates), RunError> {
     let table = action_table(cfg, setup, cfg.method, ctx)?;
     ctx.progress.inc(table.rows.len() as u64);
     let c_v = cfg.opf.c_v;
-    Ok(table
+    let rate = (table.compute_s > 0.0).then(|| table.rows.len() as f64 / table.compute_s);
+    let rows = table
         .rows
         .iter()
         .enumerate()
@@ -359,7 +364,8 @@ fn model_based_rows(
                 entropy: None,
             }
         })
-        .collect())
+        .collect();
+    Ok((rows, (rate, None)))
 }
 
 /// Collects the trainer's per-step records as [`StepRow`]s, times the steps before and
