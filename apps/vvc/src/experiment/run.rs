@@ -549,23 +549,27 @@ fn train_stage<B: BasePolicy>(
     Ok(learner.actor().clone())
 }
 
+/// Mean of the values that are present; `None` if none is.
+fn mean_of_some(values: impl Iterator<Item = Option<f64>>) -> Option<f64> {
+    let (sum, n) = values
+        .flatten()
+        .fold((0.0, 0usize), |(s, n), v| (s + v, n + 1));
+    (n > 0).then(|| sum / n as f64)
+}
+
 /// Per-day sums and means of the step rows.
 pub fn day_rows(rows: &[StepRow]) -> Vec<DayRow> {
     rows.chunk_by(|a, b| a.day == b.day)
         .map(|day| {
             let n = day.len() as f64;
-            let mean_opt = |f: fn(&StepRow) -> Option<f64>| {
-                let v: Vec<f64> = day.iter().filter_map(f).collect();
-                (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
-            };
             DayRow {
                 day: day[0].day,
                 train_reward: day.iter().map(|r| r.train_reward).sum(),
                 test_reward: day.iter().map(|r| r.test_reward).sum(),
                 test_loss_kw: day.iter().map(|r| r.test_loss_kw).sum::<f64>() / n,
                 test_violation: day.iter().map(|r| r.test_violation).sum(),
-                critic_loss_p: mean_opt(|r| r.critic_loss_p),
-                critic_loss_v: mean_opt(|r| r.critic_loss_v),
+                critic_loss_p: mean_of_some(day.iter().map(|r| r.critic_loss_p)),
+                critic_loss_v: mean_of_some(day.iter().map(|r| r.critic_loss_v)),
             }
         })
         .collect()
@@ -581,10 +585,6 @@ fn summarise(
     let k = FINAL_DAYS.min(days.len());
     let tail = &days[days.len() - k..];
     let mean = |f: fn(&DayRow) -> f64| tail.iter().map(f).sum::<f64>() / k as f64;
-    let mean_opt = |f: fn(&DayRow) -> Option<f64>| {
-        let v: Vec<f64> = tail.iter().filter_map(f).collect();
-        (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
-    };
     RunSummary {
         name: cfg.name(),
         case: case.to_string(),
@@ -600,8 +600,8 @@ fn summarise(
         final_test_reward: mean(|d| d.test_reward),
         final_test_loss_kw: mean(|d| d.test_loss_kw),
         final_test_violation: mean(|d| d.test_violation),
-        final_critic_loss_p: mean_opt(|d| d.critic_loss_p),
-        final_critic_loss_v: mean_opt(|d| d.critic_loss_v),
+        final_critic_loss_p: mean_of_some(tail.iter().map(|d| d.critic_loss_p)),
+        final_critic_loss_v: mean_of_some(tail.iter().map(|d| d.critic_loss_v)),
         final_days: k,
     }
 }
