@@ -11,6 +11,9 @@ pub struct Series {
     pub name: String,
     /// Points.
     pub points: Vec<(f64, f64)>,
+    /// Palette index, so a method keeps its colour across figures (`None`: the series'
+    /// position in the chart).
+    pub color: Option<usize>,
 }
 
 /// What a chart shows.
@@ -95,7 +98,7 @@ pub fn line_chart(path: &Path, chart: &Chart<'_>) -> Result<(), PlotError> {
             .draw()
             .map_err(|e| err(e.to_string()))?;
         for (k, s) in chart.series.iter().enumerate() {
-            let color = PALETTE[k % PALETTE.len()];
+            let color = PALETTE[s.color.unwrap_or(k) % PALETTE.len()];
             let pts = s
                 .points
                 .iter()
@@ -131,10 +134,12 @@ mod tests {
             Series {
                 name: "RDRL".into(),
                 points: (0..10).map(|i| (i as f64, -(i as f64).sqrt())).collect(),
+                color: None,
             },
             Series {
                 name: "MBO".into(),
                 points: vec![(0.0, -3.5), (9.0, -3.5), (f64::NAN, 1.0)],
+                color: None,
             },
         ];
         let chart = Chart {

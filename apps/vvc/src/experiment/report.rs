@@ -177,6 +177,7 @@ pub fn write_report(dir: &Path) -> Result<ReportFiles, ReportError> {
                 .map(|r| Series {
                     name: r.method.label(),
                     points: r.curve(f),
+                    color: Some(color_of(&r.method)),
                 })
                 .collect()
         };
@@ -234,6 +235,7 @@ pub fn write_report(dir: &Path) -> Result<ReportFiles, ReportError> {
                     .skip(from)
                     .map(|(d, b)| (d.day as f64, b.test_reward - d.test_reward))
                     .collect(),
+                color: Some(color_of(&r.method)),
             };
             let from = n_days.saturating_sub(FINAL_DAYS);
             let finals: Vec<Series> = main
@@ -284,6 +286,7 @@ pub fn write_report(dir: &Path) -> Result<ReportFiles, ReportError> {
                 Series {
                     name: if boost { "BRDRL (λ2 = 0.2)" } else { "RDRL" }.into(),
                     points: pts,
+                    color: None,
                 }
             };
             let lambda_series = vec![sweep(false), sweep(true)];
@@ -310,10 +313,12 @@ pub fn write_report(dir: &Path) -> Result<ReportFiles, ReportError> {
                 Series {
                     name: "loss critic".into(),
                     points: critic.iter().map(|c| (c.0, c.1)).collect(),
+                    color: None,
                 },
                 Series {
                     name: "violation critic".into(),
                     points: critic.iter().map(|c| (c.0, c.2)).collect(),
+                    color: None,
                 },
             ];
             draw(
@@ -328,6 +333,18 @@ pub fn write_report(dir: &Path) -> Result<ReportFiles, ReportError> {
     let markdown = dir.join("report.md");
     write_atomic(&markdown, md.as_bytes())?;
     Ok(ReportFiles { markdown, figures })
+}
+
+/// A fixed palette index per method, the same in every figure.
+fn color_of(m: &Method) -> usize {
+    match *m {
+        Method::Mbo => 0,
+        Method::Ambo => 1,
+        Method::Drl => 2,
+        Method::Rdrl { lambda: 1.0 } => 5,
+        Method::Rdrl { .. } => 3,
+        Method::Brdrl { .. } => 4,
+    }
 }
 
 /// Table order: MBO, AMBO, DRL, RDRL by λ, BRDRL by λ1.

@@ -611,6 +611,7 @@ fn plot_run(dir: &Path, name: &str, days: &[DayRow]) -> Result<(), RunError> {
     let series = |label: &str, f: fn(&DayRow) -> f64| Series {
         name: label.to_string(),
         points: days.iter().map(|d| (d.day as f64, f(d))).collect(),
+        color: None,
     };
     let charts = [
         (
