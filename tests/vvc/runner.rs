@@ -170,3 +170,45 @@ fn same_seed_same_results_and_resume_after_interruption() {
     assert_eq!(std::fs::read(run_dir.join("steps.csv")).unwrap(), steps);
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+#[test]
+fn shards_partition_the_grid_and_model_based_units_come_first() {
+    use vvc::experiment::{parse_shard, shard, units, GridSpec};
+    let spec = GridSpec {
+        cases: vec!["case33bw".into(), "case69".into()],
+        seeds: vec![0, 1],
+        preset: Preset::Paper,
+        days: None,
+        sweep: true,
+        profile: None,
+    };
+    let all = units(&spec);
+    // Per case and seed: MBO, AMBO, DRL and a BRDRL (with its RDRL) for each of ten λ.
+    assert_eq!(all.len(), 2 * 2 * (3 + 10));
+    let first_learning = all.iter().position(|u| u.runs[0].method.learns()).unwrap();
+    assert_eq!(first_learning, 2 * 2 * 2);
+    assert!(all[first_learning..]
+        .iter()
+        .all(|u| u.runs[0].method.learns()));
+    assert_eq!(
+        all.iter().map(|u| u.steps()).sum::<u64>(),
+        4 * (2 + 1 + 10 * 2) * 28_800
+    );
+    let names = |units: &[vvc::experiment::Unit]| -> Vec<String> {
+        units.iter().map(|u| u.runs[0].name()).collect()
+    };
+    let mut merged: Vec<String> = (1..=3)
+        .flat_map(|k| names(&shard(all.clone(), k, 3)))
+        .collect();
+    merged.sort();
+    let mut expected = names(&all);
+    expected.sort();
+    assert_eq!(
+        merged, expected,
+        "three shards cover every unit exactly once"
+    );
+    assert_eq!(parse_shard("2/5"), Ok((2, 5)));
+    for bad in ["0/3", "4/3", "3", "a/b", "1/0"] {
+        assert!(parse_shard(bad).is_err(), "{bad}");
+    }
+}
