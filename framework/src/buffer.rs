@@ -1,7 +1,6 @@
 //! Uniform replay of fixed capacity: a flat structure-of-arrays ring buffer of
 //! `(s, a_b, u, r_1..r_K, s', a_b', terminated)`.
 
-use rand::rngs::StdRng;
 use rand::Rng;
 
 /// Errors of the replay buffer.
@@ -213,7 +212,7 @@ impl ReplayBuffer {
     pub fn sample_into(
         &self,
         batch: usize,
-        rng: &mut StdRng,
+        rng: &mut (impl Rng + ?Sized),
         out: &mut Batch,
     ) -> Result<(), BufferError> {
         if self.len == 0 || batch == 0 {

@@ -19,6 +19,9 @@ pub enum CheckpointError {
     /// Safetensors encoding or decoding failed.
     #[error("safetensors error: {0}")]
     Format(String),
+    /// The object cannot be stored in or restored from a checkpoint.
+    #[error("checkpoint not supported: {0}")]
+    Unsupported(String),
     /// A tensor or metadata key is missing.
     #[error("checkpoint is missing `{0}`")]
     Missing(String),

@@ -1,6 +1,7 @@
 //! The learning half: an actor and a critic set updated from sampled batches.
 
 use crate::buffer::Batch;
+use crate::checkpoint::{Checkpoint, CheckpointError};
 use crate::critic::CriticSet;
 use crate::nn::NnError;
 use crate::residual::ResidualActor;
@@ -50,4 +51,25 @@ pub trait Learner {
 
     /// One gradient update from `batch`. On error no weights are changed.
     fn update(&mut self, batch: &Batch) -> Result<UpdateStats, LearnError>;
+
+    /// Writes everything needed to continue training bit-identically under `prefix`:
+    /// every network's weights (targets included), every optimiser's moments and step
+    /// count, the temperature and its optimiser, and the learner's RNG state.
+    ///
+    /// The default refuses: a learner that cannot be checkpointed cannot be resumed.
+    fn save_state(&self, prefix: &str, ckpt: &mut Checkpoint) -> Result<(), CheckpointError> {
+        let _ = ckpt;
+        Err(CheckpointError::Unsupported(format!(
+            "{prefix}: this learner does not implement save_state"
+        )))
+    }
+
+    /// Restores a state written by [`Self::save_state`] into a learner built with the same
+    /// configuration and sizes. On error nothing is changed.
+    fn load_state(&mut self, prefix: &str, ckpt: &Checkpoint) -> Result<(), CheckpointError> {
+        let _ = ckpt;
+        Err(CheckpointError::Unsupported(format!(
+            "{prefix}: this learner does not implement load_state"
+        )))
+    }
 }

@@ -60,4 +60,9 @@ pub use policy::{BasePolicy, ConstantBase, FnBase};
 pub use residual::{Residual, ResidualActor, ResidualError, ResidualMap, StageError};
 pub use sac::{GaussianActor, Sac, SacConfig, SacCritics};
 pub use space::{BoxSpace, SpaceError};
+/// The seeded generator of every random draw in training (ChaCha12, the algorithm of
+/// `rand`'s `StdRng`, so the same seed gives the same stream); its state serialises, so a
+/// checkpoint resumes the exact stream.
+pub type SeededRng = rand_chacha::ChaCha12Rng;
+
 pub use trainer::{train, TrainConfig, TrainError, TrainSummary};

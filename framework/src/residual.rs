@@ -5,7 +5,7 @@ use crate::checkpoint::{Checkpoint, CheckpointError};
 use crate::nn::NnError;
 use crate::policy::BasePolicy;
 use crate::space::{BoxSpace, SpaceError};
-use rand::rngs::StdRng;
+use rand::RngCore;
 use std::path::Path;
 
 /// A stochastic tanh-Gaussian policy over `u ∈ (−1, 1)^m` given the input `x = (s, a_b)`:
@@ -18,7 +18,8 @@ pub trait ResidualActor {
     fn action_dim(&self) -> usize;
 
     /// Samples `u` into `u` and returns `log π(u | x)` (with the tanh correction).
-    fn sample(&self, input: &[f32], rng: &mut StdRng, u: &mut [f32]) -> Result<f32, NnError>;
+    fn sample(&self, input: &[f32], rng: &mut dyn RngCore, u: &mut [f32])
+        -> Result<f32, NnError>;
 
     /// Writes the deterministic mode `tanh(μ(x))` into `u`.
     fn mode(&self, input: &[f32], u: &mut [f32]) -> Result<(), NnError>;

@@ -17,7 +17,7 @@ use crate::nn::NnError;
 use crate::policy::BasePolicy;
 use crate::residual::{ResidualActor, ResidualError, ResidualMap};
 use crate::sac::ConfigError;
-use rand::rngs::StdRng;
+use crate::SeededRng;
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
 
@@ -265,7 +265,7 @@ where
     let keep_next = learner.bootstraps();
     let mut buffer = ReplayBuffer::new(cfg.buffer_capacity, n, m, k, keep_next)
         .map_err(|source| TrainError::Buffer { step: 0, source })?;
-    let mut rng = StdRng::seed_from_u64(cfg.seed);
+    let mut rng = SeededRng::seed_from_u64(cfg.seed);
     let mut batch = Batch::default();
     let env_err = |step: u64| {
         move |e: E::Error| TrainError::Env {

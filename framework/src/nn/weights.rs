@@ -3,7 +3,6 @@
 use super::kernels::{add_bias, add_col_sums, gemm, relu, relu_backward, view, view_mut};
 use super::NnError;
 use crate::checkpoint::{Checkpoint, CheckpointError};
-use rand::rngs::StdRng;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 use std::ops::Range;
@@ -77,7 +76,7 @@ impl MlpWeights {
     pub fn init(
         shape: MlpShape,
         last_layer_bound: Option<f32>,
-        rng: &mut StdRng,
+        rng: &mut (impl Rng + ?Sized),
     ) -> Result<Self, NnError> {
         shape.validate()?;
         let dims = shape.dims();

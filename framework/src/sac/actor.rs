@@ -3,7 +3,6 @@
 use crate::checkpoint::{Checkpoint, CheckpointError};
 use crate::nn::{MlpWeights, NnError, Workspace};
 use crate::residual::{PersistActor, ResidualActor};
-use rand::rngs::StdRng;
 use rand::Rng;
 use rand_distr::StandardNormal;
 use std::sync::Arc;
@@ -68,11 +67,11 @@ impl GaussianActor {
 
     /// Samples `u` for `batch` rows of `input` into `u` (`batch × m`) and `log π` into
     /// `logp` (length `batch`).
-    pub fn sample_batch(
+    pub fn sample_batch<R: Rng + ?Sized>(
         &self,
         input: &[f32],
         batch: usize,
-        rng: &mut StdRng,
+        rng: &mut R,
         u: &mut Vec<f32>,
         logp: &mut Vec<f32>,
     ) -> Result<(), NnError> {
@@ -111,7 +110,12 @@ impl ResidualActor for GaussianActor {
         self.act_dim
     }
 
-    fn sample(&self, input: &[f32], rng: &mut StdRng, u: &mut [f32]) -> Result<f32, NnError> {
+    fn sample(
+        &self,
+        input: &[f32],
+        rng: &mut dyn rand::RngCore,
+        u: &mut [f32],
+    ) -> Result<f32, NnError> {
         if u.len() != self.act_dim {
             return Err(NnError::Dimension {
                 what: "residual action",

@@ -8,7 +8,7 @@ use crate::learner::{LearnError, Learner, UpdateStats};
 use crate::nn::{all_finite, Adam, GradMode, Mat, MlpShape, MlpWeights, TrainableMlp, Workspace};
 use crate::residual::PersistActor;
 use dfdx::prelude::*;
-use rand::rngs::StdRng;
+use crate::SeededRng;
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
 use std::path::Path;
@@ -26,7 +26,7 @@ pub struct Sac {
     act_dim: usize,
     twins: usize,
     dev: Cpu,
-    rng: StdRng,
+    rng: SeededRng,
     actor_net: TrainableMlp,
     actor: GaussianActor,
     placeholder: Arc<MlpWeights>,
@@ -62,7 +62,7 @@ impl Sac {
                 "observation and action dimensions must be positive".into(),
             ));
         }
-        let mut rng = StdRng::seed_from_u64(cfg.seed);
+        let mut rng = SeededRng::seed_from_u64(cfg.seed);
         let dev = Cpu::default();
         let twins = cfg.twins();
         let k = spec.len();
@@ -102,7 +102,7 @@ impl Sac {
                 nets: 1,
             },
             None,
-            &mut StdRng::seed_from_u64(0),
+            &mut SeededRng::seed_from_u64(0),
         )?);
         let critics = SacCritics::new(
             TrainableMlp::new(critic_w, &dev)?,
