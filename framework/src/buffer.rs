@@ -1,6 +1,7 @@
 //! Uniform replay of fixed capacity: a flat structure-of-arrays ring buffer of
 //! `(s, a_b, u, r_1..r_K, s', a_b', terminated)`.
 
+use crate::checkpoint::{Checkpoint, CheckpointError};
 use rand::Rng;
 
 /// Errors of the replay buffer.
@@ -206,6 +207,102 @@ impl ReplayBuffer {
             next_base: nb,
             terminated: self.terminated[i] != 0.0,
         })
+    }
+
+    /// Writes the stored transitions and the ring position under `prefix` (only the
+    /// filled rows: a checkpoint early in training stays small).
+    pub fn save_state(&self, prefix: &str, ckpt: &mut Checkpoint) -> Result<(), CheckpointError> {
+        let layout = (
+            self.capacity,
+            self.obs_dim,
+            self.act_dim,
+            self.reward_dim,
+            self.keep_next,
+        );
+        ckpt.set_meta(&format!("{prefix}.layout"), &layout)?;
+        ckpt.set_meta(&format!("{prefix}.len_head"), &(self.len, self.head))?;
+        let rows = self.len;
+        let nx = if self.keep_next { rows } else { 0 };
+        for (name, data, width, n) in self.fields() {
+            let n = if n == 1 { rows } else { nx };
+            ckpt.push(
+                format!("{prefix}.{name}"),
+                vec![n, width],
+                data[..n * width].to_vec(),
+            );
+        }
+        Ok(())
+    }
+
+    /// Restores transitions written by [`Self::save_state`] into a buffer of the same
+    /// layout. On error the buffer is unchanged.
+    pub fn load_state(&mut self, prefix: &str, ckpt: &Checkpoint) -> Result<(), CheckpointError> {
+        let layout: (usize, usize, usize, usize, bool) = ckpt.meta(&format!("{prefix}.layout"))?;
+        let mine = (
+            self.capacity,
+            self.obs_dim,
+            self.act_dim,
+            self.reward_dim,
+            self.keep_next,
+        );
+        if layout != mine {
+            return Err(CheckpointError::Invalid {
+                name: format!("{prefix}.layout"),
+                reason: format!(
+                    "(capacity, obs, act, reward, keep_next) = {layout:?}, this buffer has {mine:?}"
+                ),
+            });
+        }
+        let (len, head): (usize, usize) = ckpt.meta(&format!("{prefix}.len_head"))?;
+        if len > self.capacity || head >= self.capacity || (len < self.capacity && head != len) {
+            return Err(CheckpointError::Invalid {
+                name: format!("{prefix}.len_head"),
+                reason: format!("len {len}, head {head} for capacity {}", self.capacity),
+            });
+        }
+        let nx = if self.keep_next { len } else { 0 };
+        let mut loaded = Vec::new();
+        for (name, _, width, n) in self.fields() {
+            let n = if n == 1 { len } else { nx };
+            let t = ckpt.tensor(&format!("{prefix}.{name}"), n * width)?;
+            if !t.data.iter().all(|x| x.is_finite()) {
+                return Err(CheckpointError::Invalid {
+                    name: format!("{prefix}.{name}"),
+                    reason: "non-finite value".into(),
+                });
+            }
+            loaded.push(t.data.clone());
+        }
+        let mut it = loaded.into_iter();
+        for dst in [
+            &mut self.obs,
+            &mut self.base,
+            &mut self.u,
+            &mut self.reward,
+            &mut self.next_obs,
+            &mut self.next_base,
+            &mut self.terminated,
+        ] {
+            let src = it.next().unwrap_or_default();
+            dst[..src.len()].copy_from_slice(&src);
+        }
+        (self.len, self.head) = (len, head);
+        Ok(())
+    }
+
+    /// `(name, storage, row width, rows kind)` of every stored field, in a fixed order;
+    /// rows kind `1` = one row per transition, `2` = only when next states are kept.
+    fn fields(&self) -> [(&'static str, &[f32], usize, u8); 7] {
+        let (n, m, k) = (self.obs_dim, self.act_dim, self.reward_dim);
+        [
+            ("obs", &self.obs, n, 1),
+            ("base", &self.base, m, 1),
+            ("u", &self.u, m, 1),
+            ("reward", &self.reward, k, 1),
+            ("next_obs", &self.next_obs, n, 2),
+            ("next_base", &self.next_base, m, 2),
+            ("terminated", &self.terminated, 1, 1),
+        ]
     }
 
     /// Samples `batch` transitions uniformly with replacement into `out` (buffers reused).

@@ -175,8 +175,12 @@ impl Checkpoint {
     }
 }
 
-/// Writes `bytes` to `path` atomically (temp file + `fsync` + `rename`).
+/// Writes `bytes` to `path` atomically: parent folders are created, the bytes go to a
+/// temporary sibling whose name is unique per process, thread and call, which is synced
+/// and renamed over `path`. A reader never sees a half-written file; concurrent writers
+/// never share a temporary file; an interrupted write leaves the previous version.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), CheckpointError> {
+    static COUNTER: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
     let io = |p: &Path| {
         let p = p.to_path_buf();
         move |source| CheckpointError::Io { path: p, source }
@@ -189,13 +193,22 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), CheckpointError> {
         })?
         .to_string_lossy()
         .into_owned();
-    let tmp = path.with_file_name(format!(".{file_name}.tmp{}", std::process::id()));
-    {
-        let mut f = std::fs::File::create(&tmp).map_err(io(&tmp))?;
-        f.write_all(bytes).map_err(io(&tmp))?;
-        f.sync_all().map_err(io(&tmp))?;
+    if let Some(dir) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(io(dir))?;
     }
-    std::fs::rename(&tmp, path).map_err(|e| {
+    let unique = COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let tmp = path.with_file_name(format!(
+        ".{file_name}.tmp{}-{:?}-{unique}",
+        std::process::id(),
+        std::thread::current().id()
+    ));
+    let written = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    written.map_err(|e| {
         let _ = std::fs::remove_file(&tmp);
         CheckpointError::Io {
             path: path.into(),

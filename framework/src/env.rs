@@ -1,6 +1,7 @@
 //! The environment contract: observations `s ∈ ℝ^n`, actions in a [`BoxSpace`], and a
 //! vector reward `r = (r_1, …, r_K)` with fixed weights, scalarised as `r = Σ_k w_k r_k`.
 
+use crate::checkpoint::{Checkpoint, CheckpointError};
 use crate::space::BoxSpace;
 use serde::{Deserialize, Serialize};
 
@@ -184,5 +185,23 @@ pub trait Environment {
     fn evaluate(&mut self, action: &[f32]) -> Result<Option<Vec<f64>>, Self::Error> {
         let _ = action;
         Ok(None)
+    }
+
+    /// Writes everything the environment's future depends on (time, hidden state,
+    /// generators, solver warm starts) under `prefix`, for [`Trainer`](crate::Trainer)
+    /// checkpoints. The default refuses: such an environment cannot be resumed.
+    fn save_state(&self, prefix: &str, ckpt: &mut Checkpoint) -> Result<(), CheckpointError> {
+        let _ = ckpt;
+        Err(CheckpointError::Unsupported(format!(
+            "{prefix}: this environment does not implement save_state"
+        )))
+    }
+
+    /// Restores a state written by [`Self::save_state`]; on error nothing is changed.
+    fn load_state(&mut self, prefix: &str, ckpt: &Checkpoint) -> Result<(), CheckpointError> {
+        let _ = ckpt;
+        Err(CheckpointError::Unsupported(format!(
+            "{prefix}: this environment does not implement load_state"
+        )))
     }
 }

@@ -21,7 +21,7 @@ pub enum LearnError {
 }
 
 /// Diagnostics of one update.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct UpdateStats {
     /// Critic loss per reward component (mean over twins), `(1/B) Σ (Q − y)²`.
     pub critic_loss: Vec<f64>,

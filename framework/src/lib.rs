@@ -65,4 +65,4 @@ pub use space::{BoxSpace, SpaceError};
 /// checkpoint resumes the exact stream.
 pub type SeededRng = rand_chacha::ChaCha12Rng;
 
-pub use trainer::{train, TrainConfig, TrainError, TrainSummary};
+pub use trainer::{train, TrainConfig, TrainError, TrainSummary, Trainer};

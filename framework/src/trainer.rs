@@ -9,6 +9,7 @@
 //! [`StepRecord`] goes to the metrics sink.
 
 use crate::buffer::{Batch, BufferError, ReplayBuffer, Transition};
+use crate::checkpoint::{Checkpoint, CheckpointError};
 use crate::critic::CriticSet;
 use crate::env::{Environment, EpisodeStatus};
 use crate::learner::{LearnError, Learner, UpdateStats};
@@ -64,8 +65,23 @@ impl TrainConfig {
         if self.batch_size == 0 {
             return Err(ConfigError::new("batch_size", "must be > 0"));
         }
-        if self.buffer_capacity == 0 {
-            return Err(ConfigError::new("buffer_capacity", "must be > 0"));
+        if self.buffer_capacity == 0 || self.buffer_capacity > 100_000_000 {
+            return Err(ConfigError::new(
+                "buffer_capacity",
+                format!("{} not in 1..=100000000", self.buffer_capacity),
+            ));
+        }
+        if self.batch_size > 1 << 20 {
+            return Err(ConfigError::new(
+                "batch_size",
+                format!("{} is more than 1048576", self.batch_size),
+            ));
+        }
+        if self.updates_per_step > 1000 {
+            return Err(ConfigError::new(
+                "updates_per_step",
+                format!("{} is more than 1000", self.updates_per_step),
+            ));
         }
         Ok(())
     }
@@ -220,7 +236,334 @@ fn mean_stats(v: &[UpdateStats]) -> Option<UpdateStats> {
     Some(out)
 }
 
-/// Trains one residual stage `a_e = clip(π_b(s) + δ ⊙ u)` with `learner` on `env`.
+/// The training loop of one residual stage as a value: it owns the replay buffer, the
+/// generator and the current state, borrows the environment, base policy and learner,
+/// and advances one environment step at a time, so a caller can interleave its own work
+/// (metrics, evaluation, checkpoints) and continue training without losing the buffer.
+///
+/// [`Trainer::save_state`] and [`Trainer::load_state`] capture everything the loop's
+/// future depends on (environment, learner, buffer, generator, counters): a trainer
+/// restored from a checkpoint taken after step `t` produces exactly the steps `t + 1..`
+/// of an uninterrupted run. The base policy must be a function of its input (it is not
+/// checkpointed).
+pub struct Trainer<'a, E, B, L> {
+    env: &'a mut E,
+    base: &'a mut B,
+    learner: &'a mut L,
+    map: &'a ResidualMap,
+    cfg: TrainConfig,
+    spec: crate::env::RewardSpec,
+    buffer: ReplayBuffer,
+    rng: SeededRng,
+    batch: Batch,
+    obs: Vec<f32>,
+    a_base: Vec<f32>,
+    next_base: Vec<f32>,
+    u: Vec<f32>,
+    u_test: Vec<f32>,
+    a_train: Vec<f32>,
+    a_test: Vec<f32>,
+    input: Vec<f32>,
+    reward32: Vec<f32>,
+    step: u64,
+    episode: u64,
+    updates: u64,
+    last_update: Option<UpdateStats>,
+    step_stats: Vec<UpdateStats>,
+}
+
+impl<'a, E, B, L> Trainer<'a, E, B, L>
+where
+    E: Environment,
+    B: BasePolicy,
+    L: Learner,
+{
+    /// Checks that environment, base, map and learner agree, allocates the buffer, resets
+    /// the environment with `cfg.seed` and computes the first base action.
+    pub fn new(
+        env: &'a mut E,
+        base: &'a mut B,
+        learner: &'a mut L,
+        map: &'a ResidualMap,
+        cfg: &TrainConfig,
+    ) -> Result<Self, TrainError> {
+        cfg.validate()?;
+        let n = env.observation_dim();
+        let m = env.action_space().dim();
+        let spec = env.reward_spec().clone();
+        let k = spec.len();
+        for (what, expected, got) in [
+            ("residual map dimension", m, map.space().dim()),
+            ("base action dimension", m, base.action_dim()),
+            ("actor action dimension", m, learner.actor().action_dim()),
+            ("actor input dimension", n + m, learner.actor().input_dim()),
+            (
+                "critic reward components",
+                k,
+                learner.critics().reward_spec().len(),
+            ),
+        ] {
+            if expected != got {
+                return Err(TrainError::Dimension {
+                    what,
+                    expected,
+                    got,
+                });
+            }
+        }
+        let keep_next = learner.bootstraps();
+        let buffer = ReplayBuffer::new(cfg.buffer_capacity, n, m, k, keep_next)
+            .map_err(|source| TrainError::Buffer { step: 0, source })?;
+        let obs = env.reset(Some(cfg.seed)).map_err(env_err::<E>(0))?;
+        check_obs(&obs, n, 0)?;
+        let mut a_base = vec![0.0f32; m];
+        call_base(base, &obs, &mut a_base, 0)?;
+        Ok(Self {
+            env,
+            base,
+            learner,
+            map,
+            spec,
+            buffer,
+            rng: SeededRng::seed_from_u64(cfg.seed),
+            batch: Batch::default(),
+            obs,
+            a_base,
+            next_base: vec![0.0; m],
+            u: vec![0.0; m],
+            u_test: vec![0.0; m],
+            a_train: vec![0.0; m],
+            a_test: vec![0.0; m],
+            input: Vec::with_capacity(n + m),
+            reward32: vec![0.0; k],
+            step: 0,
+            episode: 0,
+            updates: 0,
+            last_update: None,
+            step_stats: Vec::with_capacity(cfg.updates_per_step),
+            cfg: cfg.clone(),
+        })
+    }
+
+    /// Environment steps done so far.
+    pub fn steps_done(&self) -> u64 {
+        self.step
+    }
+
+    /// Whether `cfg.total_steps` steps have been done.
+    pub fn is_finished(&self) -> bool {
+        self.step >= self.cfg.total_steps
+    }
+
+    /// The learner being trained.
+    pub fn learner(&self) -> &L {
+        self.learner
+    }
+
+    /// What the loop has done so far.
+    pub fn summary(&self) -> TrainSummary {
+        TrainSummary {
+            steps: self.step,
+            episodes: self.episode,
+            updates: self.updates,
+            last_update: self.last_update.clone(),
+        }
+    }
+
+    /// One environment step `t = steps_done() + 1`: act, test, step, store, update.
+    pub fn step(&mut self) -> Result<StepRecord, TrainError> {
+        let step = self.step + 1;
+        let (n, k) = (self.obs.len(), self.spec.len());
+        self.input.clear();
+        self.input.extend_from_slice(&self.obs);
+        self.input.extend_from_slice(&self.a_base);
+        let actor = self.learner.actor();
+        actor
+            .sample(&self.input, &mut self.rng, &mut self.u)
+            .map_err(|source| TrainError::Actor { step, source })?;
+        self.map
+            .apply(&self.a_base, &self.u, &mut self.a_train)
+            .map_err(|source| TrainError::Residual { step, source })?;
+
+        let mut test_reward = None;
+        if self.cfg.test_every > 0 && step % self.cfg.test_every == 0 {
+            actor
+                .mode(&self.input, &mut self.u_test)
+                .map_err(|source| TrainError::Actor { step, source })?;
+            self.map
+                .apply(&self.a_base, &self.u_test, &mut self.a_test)
+                .map_err(|source| TrainError::Residual { step, source })?;
+            test_reward = self
+                .env
+                .evaluate(&self.a_test)
+                .map_err(env_err::<E>(step))?;
+            if let Some(r) = &test_reward {
+                check_reward(r, k, step, "test reward")?;
+            }
+        }
+
+        let st = self.env.step(&self.a_train).map_err(env_err::<E>(step))?;
+        check_obs(&st.obs, n, step)?;
+        check_reward(&st.reward, k, step, "reward")?;
+        for (d, r) in self.reward32.iter_mut().zip(&st.reward) {
+            *d = *r as f32;
+        }
+        let keep_next = self.buffer.keeps_next();
+        match st.status {
+            EpisodeStatus::Running => call_base(self.base, &st.obs, &mut self.next_base, step)?,
+            EpisodeStatus::Truncated if keep_next => {
+                call_base(self.base, &st.obs, &mut self.next_base, step)?
+            }
+            _ => self.next_base.copy_from_slice(&self.a_base),
+        }
+        self.buffer
+            .push(Transition {
+                obs: &self.obs,
+                base: &self.a_base,
+                u: &self.u,
+                reward: &self.reward32,
+                next_obs: &st.obs,
+                next_base: &self.next_base,
+                terminated: st.status == EpisodeStatus::Terminated,
+            })
+            .map_err(|source| TrainError::Buffer { step, source })?;
+
+        let train_total = self.spec.weighted(&st.reward).unwrap_or(f64::NAN);
+        let rec_episode = self.episode;
+        if st.status.is_done() {
+            self.episode += 1;
+            self.obs = self.env.reset(None).map_err(env_err::<E>(step))?;
+            check_obs(&self.obs, n, step)?;
+            call_base(self.base, &self.obs, &mut self.a_base, step)?;
+        } else {
+            self.obs = st.obs;
+            std::mem::swap(&mut self.a_base, &mut self.next_base);
+        }
+
+        self.step_stats.clear();
+        if step > self.cfg.learning_starts {
+            for _ in 0..self.cfg.updates_per_step {
+                self.buffer
+                    .sample_into(self.cfg.batch_size, &mut self.rng, &mut self.batch)
+                    .map_err(|source| TrainError::Buffer { step, source })?;
+                let s = self
+                    .learner
+                    .update(&self.batch)
+                    .map_err(|source| TrainError::Learner { step, source })?;
+                self.updates += 1;
+                self.step_stats.push(s);
+            }
+        }
+        let update = mean_stats(&self.step_stats);
+        if update.is_some() {
+            self.last_update.clone_from(&update);
+        }
+        let test_total = test_reward
+            .as_ref()
+            .map(|r| self.spec.weighted(r).unwrap_or(f64::NAN));
+        self.step = step;
+        Ok(StepRecord {
+            step,
+            episode: rec_episode,
+            train_reward: st.reward,
+            train_total,
+            test_reward,
+            test_total,
+            update,
+        })
+    }
+
+    /// Runs the remaining steps up to `cfg.total_steps`, recording each in `metrics`.
+    pub fn run<M: MetricsSink>(&mut self, metrics: &mut M) -> Result<TrainSummary, TrainError> {
+        while !self.is_finished() {
+            let rec = self.step()?;
+            metrics.record(&rec).map_err(|source| TrainError::Metrics {
+                step: rec.step,
+                source,
+            })?;
+        }
+        metrics.flush().map_err(|source| TrainError::Metrics {
+            step: self.step,
+            source,
+        })?;
+        Ok(self.summary())
+    }
+
+    /// Writes the loop's whole state: counters, generator, current observation and base
+    /// action, the buffer, the environment's and the learner's state (under `trainer.*`,
+    /// `buffer.*`, `env.*`, `learner.*`).
+    pub fn save_state(&self, ckpt: &mut Checkpoint) -> Result<(), CheckpointError> {
+        ckpt.set_meta("trainer.config", &self.cfg)?;
+        ckpt.set_meta("trainer.counters", &(self.step, self.episode, self.updates))?;
+        ckpt.set_meta("trainer.rng", &self.rng)?;
+        ckpt.set_meta("trainer.last_update", &self.last_update)?;
+        ckpt.push("trainer.obs", vec![self.obs.len()], self.obs.clone());
+        ckpt.push("trainer.base", vec![self.a_base.len()], self.a_base.clone());
+        self.buffer.save_state("buffer", ckpt)?;
+        self.env.save_state("env", ckpt)?;
+        self.learner.save_state("learner", ckpt)
+    }
+
+    /// Restores a state written by [`Self::save_state`] by a trainer with the same
+    /// configuration and sizes.
+    ///
+    /// Everything is checked before anything of the loop itself changes; the
+    /// environment and learner are restored last (each refuses a mismatch unchanged).
+    pub fn load_state(&mut self, ckpt: &Checkpoint) -> Result<(), CheckpointError> {
+        let cfg: TrainConfig = ckpt.meta("trainer.config")?;
+        if cfg != self.cfg {
+            return Err(CheckpointError::Invalid {
+                name: "trainer.config".into(),
+                reason: "the checkpoint was written with another training configuration".into(),
+            });
+        }
+        let (step, episode, updates): (u64, u64, u64) = ckpt.meta("trainer.counters")?;
+        let rng: SeededRng = ckpt.meta("trainer.rng")?;
+        let last_update: Option<UpdateStats> = ckpt.meta("trainer.last_update")?;
+        let obs = ckpt.tensor("trainer.obs", self.obs.len())?.data.clone();
+        let a_base = ckpt.tensor("trainer.base", self.a_base.len())?.data.clone();
+        let mut buffer = self.buffer.clone();
+        buffer.load_state("buffer", ckpt)?;
+        self.env.load_state("env", ckpt)?;
+        self.learner.load_state("learner", ckpt)?;
+        (self.step, self.episode, self.updates) = (step, episode, updates);
+        self.rng = rng;
+        self.last_update = last_update;
+        self.obs = obs;
+        self.a_base = a_base;
+        self.buffer = buffer;
+        Ok(())
+    }
+}
+
+fn env_err<E: Environment>(step: u64) -> impl FnOnce(E::Error) -> TrainError {
+    move |e| TrainError::Env {
+        step,
+        source: Box::new(e),
+    }
+}
+
+/// Checks a reward vector's length and finiteness.
+fn check_reward(r: &[f64], k: usize, step: u64, what: &'static str) -> Result<(), TrainError> {
+    if r.len() != k {
+        return Err(TrainError::Dimension {
+            what: if what == "reward" {
+                "reward components"
+            } else {
+                "test reward components"
+            },
+            expected: k,
+            got: r.len(),
+        });
+    }
+    if !r.iter().all(|x| x.is_finite()) {
+        return Err(TrainError::NonFinite { step, what });
+    }
+    Ok(())
+}
+
+/// Trains one residual stage `a_e = clip(π_b(s) + δ ⊙ u)` with `learner` on `env` for
+/// `cfg.total_steps` steps (a [`Trainer`] run to the end).
 ///
 /// The stage's actor afterwards is `learner.actor()`; compose it with
 /// [`Residual::new`](crate::Residual::new) to act or to boost.
@@ -238,181 +581,5 @@ where
     L: Learner,
     M: MetricsSink,
 {
-    cfg.validate()?;
-    let n = env.observation_dim();
-    let m = env.action_space().dim();
-    let spec = env.reward_spec().clone();
-    let k = spec.len();
-    for (what, expected, got) in [
-        ("residual map dimension", m, map.space().dim()),
-        ("base action dimension", m, base.action_dim()),
-        ("actor action dimension", m, learner.actor().action_dim()),
-        ("actor input dimension", n + m, learner.actor().input_dim()),
-        (
-            "critic reward components",
-            k,
-            learner.critics().reward_spec().len(),
-        ),
-    ] {
-        if expected != got {
-            return Err(TrainError::Dimension {
-                what,
-                expected,
-                got,
-            });
-        }
-    }
-    let keep_next = learner.bootstraps();
-    let mut buffer = ReplayBuffer::new(cfg.buffer_capacity, n, m, k, keep_next)
-        .map_err(|source| TrainError::Buffer { step: 0, source })?;
-    let mut rng = SeededRng::seed_from_u64(cfg.seed);
-    let mut batch = Batch::default();
-    let env_err = |step: u64| {
-        move |e: E::Error| TrainError::Env {
-            step,
-            source: Box::new(e),
-        }
-    };
-
-    let mut obs = env.reset(Some(cfg.seed)).map_err(env_err(0))?;
-    check_obs(&obs, n, 0)?;
-    let mut a_base = vec![0.0f32; m];
-    call_base(base, &obs, &mut a_base, 0)?;
-    let mut next_base = vec![0.0f32; m];
-    let (mut u, mut u_test) = (vec![0.0f32; m], vec![0.0f32; m]);
-    let (mut a_train, mut a_test) = (vec![0.0f32; m], vec![0.0f32; m]);
-    let mut input = Vec::with_capacity(n + m);
-    let mut reward32 = vec![0.0f32; k];
-    let mut episode = 0u64;
-    let mut updates = 0u64;
-    let mut last_update = None;
-    let mut step_stats = Vec::with_capacity(cfg.updates_per_step);
-
-    for step in 1..=cfg.total_steps {
-        input.clear();
-        input.extend_from_slice(&obs);
-        input.extend_from_slice(&a_base);
-        let actor = learner.actor();
-        actor
-            .sample(&input, &mut rng, &mut u)
-            .map_err(|source| TrainError::Actor { step, source })?;
-        map.apply(&a_base, &u, &mut a_train)
-            .map_err(|source| TrainError::Residual { step, source })?;
-
-        let mut test_reward = None;
-        if cfg.test_every > 0 && step % cfg.test_every == 0 {
-            actor
-                .mode(&input, &mut u_test)
-                .map_err(|source| TrainError::Actor { step, source })?;
-            map.apply(&a_base, &u_test, &mut a_test)
-                .map_err(|source| TrainError::Residual { step, source })?;
-            test_reward = env.evaluate(&a_test).map_err(env_err(step))?;
-            if let Some(r) = &test_reward {
-                if r.len() != k {
-                    return Err(TrainError::Dimension {
-                        what: "test reward components",
-                        expected: k,
-                        got: r.len(),
-                    });
-                }
-                if !r.iter().all(|x| x.is_finite()) {
-                    return Err(TrainError::NonFinite {
-                        step,
-                        what: "test reward",
-                    });
-                }
-            }
-        }
-
-        let st = env.step(&a_train).map_err(env_err(step))?;
-        check_obs(&st.obs, n, step)?;
-        if st.reward.len() != k {
-            return Err(TrainError::Dimension {
-                what: "reward components",
-                expected: k,
-                got: st.reward.len(),
-            });
-        }
-        if !st.reward.iter().all(|x| x.is_finite()) {
-            return Err(TrainError::NonFinite {
-                step,
-                what: "reward",
-            });
-        }
-        for (d, r) in reward32.iter_mut().zip(&st.reward) {
-            *d = *r as f32;
-        }
-        match st.status {
-            EpisodeStatus::Running => call_base(base, &st.obs, &mut next_base, step)?,
-            EpisodeStatus::Truncated if keep_next => {
-                call_base(base, &st.obs, &mut next_base, step)?
-            }
-            _ => next_base.copy_from_slice(&a_base),
-        }
-        buffer
-            .push(Transition {
-                obs: &obs,
-                base: &a_base,
-                u: &u,
-                reward: &reward32,
-                next_obs: &st.obs,
-                next_base: &next_base,
-                terminated: st.status == EpisodeStatus::Terminated,
-            })
-            .map_err(|source| TrainError::Buffer { step, source })?;
-
-        let train_total = spec.weighted(&st.reward).unwrap_or(f64::NAN);
-        let rec_episode = episode;
-        if st.status.is_done() {
-            episode += 1;
-            obs = env.reset(None).map_err(env_err(step))?;
-            check_obs(&obs, n, step)?;
-            call_base(base, &obs, &mut a_base, step)?;
-        } else {
-            obs = st.obs;
-            std::mem::swap(&mut a_base, &mut next_base);
-        }
-
-        step_stats.clear();
-        if step > cfg.learning_starts {
-            for _ in 0..cfg.updates_per_step {
-                buffer
-                    .sample_into(cfg.batch_size, &mut rng, &mut batch)
-                    .map_err(|source| TrainError::Buffer { step, source })?;
-                let s = learner
-                    .update(&batch)
-                    .map_err(|source| TrainError::Learner { step, source })?;
-                updates += 1;
-                step_stats.push(s);
-            }
-        }
-        let update = mean_stats(&step_stats);
-        if update.is_some() {
-            last_update.clone_from(&update);
-        }
-        let test_total = test_reward
-            .as_ref()
-            .map(|r| spec.weighted(r).unwrap_or(f64::NAN));
-        metrics
-            .record(&StepRecord {
-                step,
-                episode: rec_episode,
-                train_reward: st.reward,
-                train_total,
-                test_reward,
-                test_total,
-                update,
-            })
-            .map_err(|source| TrainError::Metrics { step, source })?;
-    }
-    metrics.flush().map_err(|source| TrainError::Metrics {
-        step: cfg.total_steps,
-        source,
-    })?;
-    Ok(TrainSummary {
-        steps: cfg.total_steps,
-        episodes: episode,
-        updates,
-        last_update,
-    })
+    Trainer::new(env, base, learner, map, cfg)?.run(metrics)
 }

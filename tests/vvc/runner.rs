@@ -3,7 +3,6 @@
 
 use std::path::PathBuf;
 
-use indicatif::ProgressBar;
 use vvc::experiment::run::{DayRow, StepRow};
 use vvc::experiment::{run, write_report, Method, Preset, RunConfig, RunContext, RunError};
 
@@ -35,10 +34,10 @@ fn read<T: serde::de::DeserializeOwned>(path: PathBuf) -> Vec<T> {
 #[test]
 fn every_method_runs_and_rdrl_starts_at_its_base() {
     let dir = out_dir("smoke");
-    let bar = ProgressBar::hidden();
     let ctx = RunContext {
         out_dir: &dir,
-        progress: &bar,
+        progress: &|_| {},
+        checkpoint_every_s: 0.0,
     };
     let methods = [
         Method::Mbo,
@@ -120,10 +119,10 @@ fn every_method_runs_and_rdrl_starts_at_its_base() {
 #[test]
 fn same_seed_same_results_and_resume_after_interruption() {
     let dir = out_dir("resume");
-    let bar = ProgressBar::hidden();
     let ctx = RunContext {
         out_dir: &dir,
-        progress: &bar,
+        progress: &|_| {},
+        checkpoint_every_s: 0.0,
     };
     let cfg = small(Method::Rdrl { lambda: 0.5 });
     let run_dir = dir.join(cfg.name());

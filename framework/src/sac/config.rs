@@ -21,6 +21,11 @@ impl ConfigError {
     }
 }
 
+/// Most hidden layers a network may have.
+pub const MAX_LAYERS: usize = 16;
+/// Widest hidden layer a network may have.
+pub const MAX_WIDTH: usize = 16_384;
+
 /// SAC hyperparameters. Defaults follow the RDRL authors' code.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -92,6 +97,12 @@ impl SacConfig {
                 return Err(ConfigError::new(
                     field,
                     "needs at least one layer, all widths > 0",
+                ));
+            }
+            if h.len() > MAX_LAYERS || h.iter().any(|&w| w > MAX_WIDTH) {
+                return Err(ConfigError::new(
+                    field,
+                    format!("{h:?}: at most {MAX_LAYERS} layers of at most {MAX_WIDTH} units (memory follows from these numbers)"),
                 ));
             }
         }

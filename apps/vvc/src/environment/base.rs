@@ -6,14 +6,12 @@
 //! accurate network), and [`ModelBase`] looks actions up by the seed and step of the
 //! environment's current scenario, solving the OPF itself only for a step the table lacks.
 
-use std::path::Path;
 use std::sync::Arc;
 
 use rdrl::BasePolicy;
 use serde::{Deserialize, Serialize};
 
 use super::ScenarioFeed;
-use crate::experiment::io::IoError;
 use crate::opf::{ModelBasedPolicy, OpfError, SolutionPath};
 use crate::profile::{draw_scenario, Profile, ScenarioConfig};
 
@@ -44,8 +42,11 @@ pub struct ActionTable {
     /// One row per step from `first_step`.
     pub rows: Vec<TableRow>,
     /// Wall time of computing the table (OPF solves and AC evaluations), seconds.
-    #[serde(default)]
     pub compute_s: f64,
+    /// The content key of everything the rows depend on (set by whoever caches the
+    /// table; empty for a table that was never cached).
+    #[serde(default)]
+    pub key: String,
 }
 
 impl ActionTable {
@@ -83,6 +84,7 @@ impl ActionTable {
             first_step,
             rows,
             compute_s: started.elapsed().as_secs_f64(),
+            key: String::new(),
         })
     }
 
@@ -94,18 +96,6 @@ impl ActionTable {
         self.rows
             .get(step - self.first_step)
             .map(|r| r.q_mvar.as_slice())
-    }
-
-    /// Writes the table as JSON, atomically.
-    pub fn save(&self, path: &Path) -> Result<(), IoError> {
-        crate::experiment::io::write_json(path, self)
-    }
-
-    /// Reads a table written by [`ActionTable::save`]; `None` if the file is absent or
-    /// not a table (a corrupt cache is recomputed, never trusted).
-    pub fn load(path: &Path) -> Option<ActionTable> {
-        let text = std::fs::read_to_string(path).ok()?;
-        serde_json::from_str(&text).ok()
     }
 }
 

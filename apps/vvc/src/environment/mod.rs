@@ -16,11 +16,12 @@ mod base;
 use std::sync::{Arc, Mutex};
 
 use rdrl::space::BoxSpace;
+use rdrl::{Checkpoint, CheckpointError};
 use rdrl::{EpisodeStatus, RewardSpec, Step};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-pub use base::{ActionTable, ModelBase};
+pub use base::{ActionTable, ModelBase, TableRow};
 
 use crate::device::{DeviceSet, Scenario};
 use crate::network::Network;
@@ -72,6 +73,24 @@ pub enum EnvError {
         #[source]
         source: OpfError,
     },
+}
+
+/// The reward components of an AC evaluation: `[r_p, r_v] = [−loss (MW), −violation (p.u.)]`.
+pub fn reward_components(loss_kw: f64, violation: f64) -> [f64; 2] {
+    [-loss_kw / 1e3, -violation]
+}
+
+/// The reward's components and weights: `r = 1 · r_p + c_v · r_v`.
+pub fn reward_spec(c_v: f64) -> Result<RewardSpec, rdrl::env::RewardSpecError> {
+    RewardSpec::new([("loss", 1.0), ("violation", c_v)])
+}
+
+/// `r = r_p + c_v r_v` of an AC evaluation, computed exactly as the environment's reward
+/// (the one definition of the reward every table and report uses).
+pub fn reward_total(loss_kw: f64, violation: f64, c_v: f64) -> f64 {
+    reward_spec(c_v)
+        .and_then(|spec| spec.weighted(&reward_components(loss_kw, violation)))
+        .unwrap_or(f64::NAN)
 }
 
 /// What the environment is showing now: the seed and absolute profile step of the current
@@ -141,8 +160,7 @@ impl VvcEnv {
             .map(|&(l, h)| (l as f32, h as f32))
             .unzip();
         let space = BoxSpace::new(lo, hi).map_err(|e| EnvError::Config(e.to_string()))?;
-        let spec = RewardSpec::new([("loss", 1.0), ("violation", opf.c_v)])
-            .map_err(|e| EnvError::Config(e.to_string()))?;
+        let spec = reward_spec(opf.c_v).map_err(|e| EnvError::Config(e.to_string()))?;
         let n_bus = net.n_bus();
         let m = devices.len();
         let first_step = cfg.first_day * STEPS_PER_DAY;
@@ -273,7 +291,7 @@ impl VvcEnv {
             .evaluate(&scenario, &self.q_buf)
             .map_err(|source| EnvError::PowerFlow { step, source })?;
         self.last = Some(ev);
-        Ok(vec![-ev.loss_kw / 1e3, -ev.violation])
+        Ok(reward_components(ev.loss_kw, ev.violation).to_vec())
     }
 }
 
@@ -325,4 +343,72 @@ impl rdrl::Environment for VvcEnv {
         self.take_action(action)?;
         self.reward_of_action().map(Some)
     }
+
+    /// Seed, step, previous device powers, observation and the power flow's warm start
+    /// (the NR result depends on where it starts to the last bits, so a resumed run keeps it).
+    fn save_state(&self, prefix: &str, ckpt: &mut Checkpoint) -> Result<(), CheckpointError> {
+        let (vm, va) = self.evaluator.power_flow().warm_start();
+        let state = EnvState {
+            seed: self.seed,
+            t: self.t,
+            first_step: self.first_step,
+            n_steps: self.n_steps,
+            q_prev: self.q_prev.clone(),
+            vm: vm.to_vec(),
+            va: va.to_vec(),
+        };
+        ckpt.set_meta(&format!("{prefix}.state"), &state)?;
+        ckpt.push(
+            format!("{prefix}.obs"),
+            vec![self.obs.len()],
+            self.obs.clone(),
+        );
+        Ok(())
+    }
+
+    fn load_state(&mut self, prefix: &str, ckpt: &Checkpoint) -> Result<(), CheckpointError> {
+        let name = format!("{prefix}.state");
+        let state: EnvState = ckpt.meta(&name)?;
+        let invalid = |reason: String| CheckpointError::Invalid {
+            name: name.clone(),
+            reason,
+        };
+        if (state.first_step, state.n_steps) != (self.first_step, self.n_steps) {
+            return Err(invalid(format!(
+                "steps {}..+{} in the checkpoint, this environment plays {}..+{}",
+                state.first_step, state.n_steps, self.first_step, self.n_steps
+            )));
+        }
+        if state.t > self.n_steps || state.q_prev.len() != self.q_prev.len() {
+            return Err(invalid(format!(
+                "step {} with {} device values",
+                state.t,
+                state.q_prev.len()
+            )));
+        }
+        let obs = ckpt.tensor(&format!("{prefix}.obs"), self.obs.len())?;
+        self.evaluator
+            .power_flow_mut()
+            .set_warm_start(&state.vm, &state.va)
+            .map_err(|e| invalid(e.to_string()))?;
+        self.obs.copy_from_slice(&obs.data);
+        self.seed = state.seed;
+        self.t = state.t;
+        self.q_prev = state.q_prev;
+        self.last = None;
+        self.publish();
+        Ok(())
+    }
+}
+
+/// What [`VvcEnv`] checkpoints.
+#[derive(Serialize, Deserialize)]
+struct EnvState {
+    seed: u64,
+    t: usize,
+    first_step: usize,
+    n_steps: usize,
+    q_prev: Vec<f64>,
+    vm: Vec<f64>,
+    va: Vec<f64>,
 }

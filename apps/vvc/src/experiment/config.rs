@@ -11,6 +11,8 @@ use crate::device::Device;
 use crate::environment::EnvConfig;
 use crate::opf::OpfConfig;
 
+use super::provenance::Provenance;
+
 /// The methods compared in the paper.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
@@ -101,6 +103,10 @@ impl fmt::Display for Method {
     }
 }
 
+/// Longest run in days (a bound on the memory a number can ask for; the profiles are
+/// 401 days).
+pub const MAX_DAYS: usize = 100_000;
+
 /// Everything one run needs. `train.total_steps` is derived from `env.days` and
 /// `train.seed` from `seed`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -130,6 +136,10 @@ pub struct RunConfig {
     /// Profile CSV; `None` takes the embedded 401-day profile.
     #[serde(default)]
     pub profile: Option<String>,
+    /// What produced the run: written by the runner into `config.toml` beside the
+    /// resolved settings; ignored when a configuration is read (it is recomputed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub provenance: Option<Provenance>,
 }
 
 impl RunConfig {
@@ -148,6 +158,7 @@ impl RunConfig {
             train: TrainConfig::default(),
             devices: None,
             profile: None,
+            provenance: None,
         }
     }
 
@@ -171,8 +182,23 @@ impl RunConfig {
         self.opf.validate().map_err(|e| e.to_string())?;
         self.sac.validate().map_err(|e| e.to_string())?;
         self.train.validate().map_err(|e| e.to_string())?;
-        if self.env.days == 0 {
-            return Err("env.days must be at least 1".into());
+        if self.env.days == 0 || self.env.days > MAX_DAYS {
+            return Err(format!(
+                "env.days = {} must be in 1..={MAX_DAYS}",
+                self.env.days
+            ));
+        }
+        if self.env.first_day > MAX_DAYS {
+            return Err(format!(
+                "env.first_day = {} must be at most {MAX_DAYS}",
+                self.env.first_day
+            ));
+        }
+        if self.train.test_every != 1 {
+            return Err(format!(
+                "train.test_every = {}: the runner records the test action of every step (its test columns would otherwise hold training rewards); it must be 1",
+                self.train.test_every
+            ));
         }
         Ok(())
     }

@@ -97,7 +97,14 @@ pub fn units(spec: &GridSpec) -> Vec<Unit> {
         }
     }
     model_based.extend(learning);
-    model_based
+    // A case or seed named twice gives the same runs twice: keep the first of each.
+    let mut units = Vec::with_capacity(model_based.len());
+    for u in model_based {
+        if !units.contains(&u) {
+            units.push(u);
+        }
+    }
+    units
 }
 
 /// Parses `K/N` (1 ≤ K ≤ N).

@@ -2,7 +2,6 @@
 //! directory and renamed over the target, so a reader (or a resumed run) never sees a
 //! half-written file and an interrupted write leaves the previous version intact.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// An I/O failure naming the path.
@@ -26,29 +25,43 @@ fn io_err<'a>(action: &'static str, path: &'a Path) -> impl FnOnce(std::io::Erro
     }
 }
 
-/// Writes `bytes` to `path` atomically (temporary file, fsync, rename), creating parent
-/// directories as needed.
+/// Writes `bytes` to `path` atomically ([`rdrl::checkpoint::write_atomic`]: temporary
+/// sibling unique per thread, fsync, rename; parent folders created).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), IoError> {
-    let dir = path
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    std::fs::create_dir_all(dir).map_err(io_err("cannot create directory", dir))?;
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
-    let result = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()
-    })();
-    if let Err(e) = result {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(io_err("cannot write", &tmp)(e));
+    rdrl::checkpoint::write_atomic(path, bytes).map_err(|e| IoError {
+        action: "cannot write",
+        path: path.to_path_buf(),
+        source: match e {
+            rdrl::CheckpointError::Io { source, .. } => source,
+            other => std::io::Error::other(other.to_string()),
+        },
+    })
+}
+
+/// An exclusive advisory lock on a file, held until dropped. The operating system
+/// releases it when the holding process dies, so a lock left by a killed run is taken
+/// over by the next process that asks for it.
+#[derive(Debug)]
+pub struct FileLock {
+    _file: std::fs::File,
+}
+
+impl FileLock {
+    /// Blocks until this process holds the lock on `path` (created if absent, with its
+    /// parent folders). Two threads of one process exclude each other as well.
+    pub fn acquire(path: &Path) -> Result<FileLock, IoError> {
+        if let Some(dir) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).map_err(io_err("cannot create directory", dir))?;
+        }
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(path)
+            .map_err(io_err("cannot open lock file", path))?;
+        file.lock().map_err(io_err("cannot lock", path))?;
+        Ok(FileLock { _file: file })
     }
-    std::fs::rename(&tmp, path).map_err(io_err("cannot rename into", path))
 }
 
 /// Writes a value as pretty JSON, atomically.

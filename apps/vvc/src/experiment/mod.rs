@@ -1,16 +1,19 @@
 //! The experiment runner: configurations, the grid of the paper's simulations, resumable
 //! and shardable execution, results (CSV, JSON, SVG) and the report.
 
+pub mod cache;
 pub mod config;
 pub mod grid;
 pub mod io;
 pub mod plot;
 pub mod preset;
+pub mod provenance;
 pub mod report;
 pub mod run;
 
 pub use config::{Method, RunConfig};
 pub use grid::{execute, parse_shard, shard, units, GridSpec, Unit};
 pub use preset::Preset;
+pub use provenance::{embedded_match, Provenance};
 pub use report::{write_report, ReportFiles};
-pub use run::{run, RunContext, RunError, RunSummary};
+pub use run::{run, RunContext, RunError, RunSummary, CHECKPOINT_FILE};

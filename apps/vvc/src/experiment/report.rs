@@ -15,6 +15,10 @@ use super::io::{write_atomic, IoError};
 use super::plot::{line_chart, Chart, Series};
 use super::run::{DayRow, RunSummary, FINAL_DAYS};
 
+/// Training days of the paper's runs: its reductions are comparable only with runs this
+/// long (final-[`FINAL_DAYS`]-day window).
+pub const PAPER_DAYS: usize = 300;
+
 /// The paper's reductions of the final reward error relative to DRL (RDRL `λ = 0.5`,
 /// BRDRL `λ1 = 0.5, λ2 = 0.2`), per case.
 pub fn paper_reduction(case: &str, method: &Method) -> Option<f64> {
@@ -138,8 +142,12 @@ pub fn write_report(dir: &Path) -> Result<ReportFiles, ReportError> {
                 }
                 _ => "–".into(),
             };
-            let paper = paper_reduction(case, &r.method)
-                .map_or("–".into(), |p| format!("{:.0}%", 100.0 * p));
+            let paper = if *n_days == PAPER_DAYS {
+                paper_reduction(case, &r.method)
+                    .map_or("–".into(), |p| format!("{:.0}%", 100.0 * p))
+            } else {
+                "–".into()
+            };
             let _ = writeln!(
                 md,
                 "| {} | {} | {:.4} | {:.3} | {:.5} | {} | {} | {} | {:.1} | {} |",
@@ -154,6 +162,12 @@ pub fn write_report(dir: &Path) -> Result<ReportFiles, ReportError> {
                 r.steps_per_s,
                 r.steps_per_s_learning
                     .map_or("–".into(), |v| format!("{v:.1}"))
+            );
+        }
+        if *n_days != PAPER_DAYS {
+            let _ = writeln!(
+                md,
+                "\nThe paper's reductions are shown only beside {PAPER_DAYS}-day runs (its final-{FINAL_DAYS}-day window after {PAPER_DAYS} training days); these runs are {n_days} days long, so they are not comparable.",
             );
         }
         md.push('\n');
@@ -382,6 +396,18 @@ fn read_runs(dir: &Path) -> Result<Vec<Finished>, ReportError> {
             .deserialize()
             .collect::<Result<Vec<DayRow>, _>>()
             .map_err(|e| read_err(&dp, e.to_string()))?;
+        if days.len() != summary.days || days.iter().enumerate().any(|(i, d)| d.day != i) {
+            return Err(read_err(
+                &dp,
+                format!(
+                    "holds {} day rows numbered {:?}..; its summary.json says {} days 0..{}",
+                    days.len(),
+                    days.first().map(|d| d.day),
+                    summary.days,
+                    summary.days
+                ),
+            ));
+        }
         runs.push(Finished { summary, days });
     }
     Ok(runs)

@@ -1,30 +1,36 @@
 //! One run, start to finish: `runs/<name>/{config.toml, steps.csv, days.csv,
 //! summary.json, *.svg}` (and `stage.safetensors` for a trained stage).
 //!
-//! `summary.json` is written last and marks the run finished: a finished run with the
-//! same configuration is not redone; an unfinished directory is cleared and the run
-//! restarts from the beginning (runs are deterministic, so the result is the same).
+//! A run is identified by its [`Provenance::run_key`], a hash of the resolved
+//! configuration and of the numbers of its network, devices and profile. `summary.json`
+//! is written last and marks the run finished: a finished run with the same key is not
+//! redone, one with another key is a conflict. A learning run writes
+//! `checkpoint.safetensors` at day boundaries (see [`RunContext::checkpoint_every_s`]); a
+//! rerun continues from it and ends bit-identical to an uninterrupted run. Every run
+//! holds an exclusive lock (`<out>/.locks/<name>.lock`) while it works, so any number of
+//! processes may share one output folder.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Arc;
 use std::time::Instant;
 
-use indicatif::ProgressBar;
-use rdrl::metrics::{MetricsError, MetricsSink, StepRecord};
+use rdrl::metrics::StepRecord;
 use rdrl::residual::{Residual, ResidualMap};
 use rdrl::sac::{GaussianActor, Sac};
-use rdrl::trainer::{train, TrainError};
-use rdrl::{BasePolicy, ConstantBase, Environment, Learner};
+use rdrl::trainer::{TrainError, Trainer};
+use rdrl::{BasePolicy, Checkpoint, ConstantBase, Environment, Learner};
 use serde::{Deserialize, Serialize};
 
+use super::cache::{cached_table, CacheError, TableSpec};
 use super::config::{Method, RunConfig};
-use super::io::{write_atomic, write_csv, write_json, IoError};
+use super::io::{write_atomic, write_csv, write_json, FileLock, IoError};
 use super::plot::{line_chart, Chart, Series};
+use super::provenance::{embedded_match, Provenance};
 use crate::case::load_case;
 use crate::device::{paper_default_devices, DeviceSet};
-use crate::environment::{ActionTable, ModelBase, VvcEnv};
+use crate::environment::{reward_total, ActionTable, ModelBase, VvcEnv};
 use crate::network::Network;
-use crate::opf::{ModelBasedPolicy, PolicyModel};
+use crate::opf::{paper_rx_scale, ModelBasedPolicy, PolicyModel};
 use crate::profile::{Profile, ScenarioConfig, STEPS_PER_DAY};
 
 /// Days averaged for the final-performance figures (the paper's "final 50 episodes").
@@ -41,11 +47,15 @@ pub enum RunError {
         /// What is wrong.
         message: String,
     },
-    /// The run directory holds a finished run with another configuration.
-    #[error("{dir} holds a finished run with a different configuration; remove it or choose another output directory")]
+    /// The run directory holds a finished run with another configuration or other inputs.
+    #[error("{dir} holds a finished run of other inputs or settings (run key {stored}, this run {wanted}); remove it or choose another output directory")]
     Conflict {
         /// The directory.
         dir: String,
+        /// The stored run key.
+        stored: String,
+        /// This run's key.
+        wanted: String,
     },
     /// Loading the case, profile, devices or OPF failed.
     #[error("{run}: {message}")]
@@ -155,106 +165,150 @@ pub struct RunSummary {
     pub final_critic_loss_v: Option<f64>,
     /// How many final days those means cover.
     pub final_days: usize,
+    /// The step a resumed run continued from (its rates and wall time cover only the
+    /// part this process ran); `None` for a run done in one go.
+    pub resumed_at_step: Option<u64>,
+    /// What produced the run.
+    pub provenance: Provenance,
 }
 
-/// Where results go and how progress is shown.
+/// Where results go, how progress is reported and how often a learning run checkpoints.
 pub struct RunContext<'a> {
     /// The output directory (`runs/`); each run writes `<out>/<name>/`, caches go to
-    /// `<out>/cache/`.
+    /// `<out>/cache/`, locks to `<out>/.locks/`.
     pub out_dir: &'a Path,
-    /// Advanced by one per environment step.
-    pub progress: &'a ProgressBar,
+    /// Called with the number of environment steps just done (for a progress display).
+    pub progress: &'a (dyn Fn(u64) + Sync),
+    /// Minimum wall time between two checkpoints of a learning run, seconds; checkpoints
+    /// are written at day boundaries, so `0` writes one every simulated day.
+    pub checkpoint_every_s: f64,
 }
 
-/// The loaded pieces every method needs.
+/// The loaded pieces every method needs, and the configuration they resolve.
 struct Setup {
     net: Network,
     devices: DeviceSet,
     profile: Arc<Profile>,
-    scenario: ScenarioConfig,
+    /// The configuration as it runs: every default filled in, derived fields set.
+    resolved: RunConfig,
+    provenance: Provenance,
 }
+
+/// The name of the checkpoint file in a run directory.
+pub const CHECKPOINT_FILE: &str = "checkpoint.safetensors";
 
 /// Runs `cfg` (or returns its stored summary if it already finished).
 pub fn run(cfg: &RunConfig, ctx: &RunContext<'_>) -> Result<RunSummary, RunError> {
     let name = cfg.name();
-    cfg.validate().map_err(|message| RunError::Config {
+    let config_err = |message: String| RunError::Config {
+        run: name.clone(),
+        message,
+    };
+    cfg.validate().map_err(config_err)?;
+    let setup = load_setup(cfg).map_err(|message| RunError::Setup {
         run: name.clone(),
         message,
     })?;
     let dir = ctx.out_dir.join(&name);
-    if let Some(done) = finished(&dir, cfg)? {
-        ctx.progress.inc(cfg.env.days as u64 * STEPS_PER_DAY as u64);
+    let _lock = FileLock::acquire(&ctx.out_dir.join(".locks").join(format!("{name}.lock")))?;
+    let steps = setup.resolved.train.total_steps;
+    if let Some(done) = finished(&dir, &setup.provenance)? {
+        (ctx.progress)(steps);
         return Ok(done);
     }
     // A first stage is a run of its own, resumable and reusable by other boosts.
     if let Some(first) = cfg.first_stage() {
         run(&first, ctx)?;
     }
-    if dir.exists() {
+    let resume = resumable(&dir, &setup.provenance);
+    if resume.is_none() && dir.exists() {
+        // This process holds the run's lock: nobody else is writing here.
         std::fs::remove_dir_all(&dir).map_err(|source| IoError {
             action: "cannot clear unfinished run",
             path: dir.clone(),
             source,
         })?;
     }
-    let config_text = toml::to_string_pretty(cfg).map_err(|e| RunError::Config {
-        run: name.clone(),
-        message: e.to_string(),
-    })?;
+    let config_text =
+        toml::to_string_pretty(&setup.resolved).map_err(|e| config_err(e.to_string()))?;
     write_atomic(&dir.join("config.toml"), config_text.as_bytes())?;
 
-    let setup = load_setup(cfg).map_err(|message| RunError::Setup {
-        run: name.clone(),
-        message,
-    })?;
     let started = Instant::now();
     let (rows, rates) = match cfg.method {
-        Method::Mbo | Method::Ambo => model_based_rows(cfg, &setup, ctx)?,
-        _ => learning_rows(cfg, &setup, ctx, &dir)?,
+        Method::Mbo | Method::Ambo => model_based_rows(&setup, ctx)?,
+        _ => learning_rows(&setup, ctx, &dir, resume)?,
     };
     let wall_s = started.elapsed().as_secs_f64();
     let days = day_rows(&rows);
     write_csv(&dir.join("steps.csv"), &rows)?;
     write_csv(&dir.join("days.csv"), &days)?;
     plot_run(&dir, &name, &days)?;
-    let mut summary = summarise(cfg, &setup.net.name, &rows, &days, wall_s);
+    let mut summary = summarise(&setup, &rows, &days, wall_s);
     (
         summary.steps_per_s_before_learning,
         summary.steps_per_s_learning,
-    ) = rates;
+    ) = rates.per_phase;
+    summary.resumed_at_step = rates.resumed_at;
     write_json(&dir.join("summary.json"), &summary)?;
+    remove_if_present(&dir.join(CHECKPOINT_FILE))?;
     Ok(summary)
 }
 
-/// The stored summary of a finished run with this configuration, if any.
-fn finished(dir: &Path, cfg: &RunConfig) -> Result<Option<RunSummary>, RunError> {
-    let (summary, config) = (dir.join("summary.json"), dir.join("config.toml"));
-    let Ok(text) = std::fs::read_to_string(&summary) else {
-        return Ok(None);
-    };
-    let stored: Option<RunConfig> = std::fs::read_to_string(&config)
-        .ok()
-        .and_then(|t| toml::from_str(&t).ok());
-    match (serde_json::from_str::<RunSummary>(&text), stored) {
-        (Ok(s), Some(c)) if &c == cfg => Ok(Some(s)),
-        (Ok(_), Some(_)) => Err(RunError::Conflict {
-            dir: dir.display().to_string(),
+fn remove_if_present(path: &Path) -> Result<(), IoError> {
+    match std::fs::remove_file(path) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(IoError {
+            action: "cannot remove",
+            path: path.to_path_buf(),
+            source: e,
         }),
-        _ => Ok(None),
+        _ => Ok(()),
     }
 }
 
+/// The stored summary of a finished run with this run key, if any; a finished run with
+/// another key is a conflict (never overwritten silently).
+fn finished(dir: &Path, provenance: &Provenance) -> Result<Option<RunSummary>, RunError> {
+    let Ok(text) = std::fs::read_to_string(dir.join("summary.json")) else {
+        return Ok(None);
+    };
+    let Ok(summary) = serde_json::from_str::<RunSummary>(&text) else {
+        return Ok(None); // an unreadable summary (older format, damaged): redo the run
+    };
+    if summary.provenance.run_key == provenance.run_key {
+        Ok(Some(summary))
+    } else {
+        Err(RunError::Conflict {
+            dir: dir.display().to_string(),
+            stored: summary.provenance.short_key().to_string(),
+            wanted: provenance.short_key().to_string(),
+        })
+    }
+}
+
+/// The checkpoint of an unfinished run of the same key, if one can be read.
+fn resumable(dir: &Path, provenance: &Provenance) -> Option<Checkpoint> {
+    let ckpt = Checkpoint::read(dir.join(CHECKPOINT_FILE)).ok()?;
+    let key: String = ckpt.meta("run.key").ok()?;
+    (key == provenance.run_key).then_some(ckpt)
+}
+
+/// Loads the case, devices and profile and resolves every default of `cfg` from them:
+/// the paper's devices, IB-ER scale and AMBO `rx_scale` only for a network whose numbers
+/// are one of the embedded feeders'.
 fn load_setup(cfg: &RunConfig) -> Result<Setup, String> {
     let case = load_case(&cfg.case).map_err(|e| e.to_string())?;
     let net = Network::from_case(&case).map_err(|e| e.to_string())?;
-    let specs = match &cfg.devices {
-        Some(d) => d.clone(),
-        None => paper_default_devices(&net.name).ok_or_else(|| {
-            format!(
-                "case `{}` has no default devices; give `devices` in the configuration",
-                net.name
-            )
-        })?,
+    let paper = embedded_match(&net);
+    let specs = match (&cfg.devices, paper) {
+        (Some(d), _) => d.clone(),
+        (None, Some(name)) => paper_default_devices(name)
+            .ok_or_else(|| format!("no default devices for {name}"))?,
+        (None, None) => {
+            return Err(format!(
+                "`{}` is not one of the embedded feeders, so it has no default devices: give them with --devices FILE (TOML or JSON) or `devices` in the run configuration",
+                cfg.case
+            ))
+        }
     };
     let devices = DeviceSet::for_network(&net, &specs).map_err(|e| e.to_string())?;
     let profile = match &cfg.profile {
@@ -262,93 +316,127 @@ fn load_setup(cfg: &RunConfig) -> Result<Setup, String> {
         None => Profile::embedded(),
     }
     .map_err(|e| e.to_string())?;
-    let scenario = cfg
+    let mut resolved = cfg.clone();
+    resolved.provenance = None;
+    let days = cfg.env.days;
+    let end = cfg
         .env
-        .scenario
-        .unwrap_or_else(|| ScenarioConfig::paper(&net.name));
+        .first_day
+        .checked_add(days)
+        .filter(|&end| end <= profile.n_days())
+        .ok_or_else(|| {
+            format!(
+                "days {}..{}+{days} are outside the profile's {} days",
+                cfg.env.first_day,
+                cfg.env.first_day,
+                profile.n_days()
+            )
+        })?;
+    debug_assert!(end >= days);
+    resolved.train.total_steps = (days * STEPS_PER_DAY) as u64;
+    resolved.train.seed = cfg.seed;
+    resolved.sac.seed = cfg.seed;
+    resolved.env.scenario = Some(cfg.env.scenario.unwrap_or_else(|| match paper {
+        Some(name) => ScenarioConfig::paper(name),
+        None => ScenarioConfig::default(),
+    }));
+    if resolved.opf.rx_scale.is_none() {
+        resolved.opf.rx_scale = paper.and_then(paper_rx_scale);
+    }
+    resolved.devices = Some(specs.clone());
+    // The key sees contents, not paths: the case and profile enter through their hashes;
+    // a model-based run's key leaves out the learner and training settings it never uses.
+    let key_json = if cfg.method.learns() {
+        serde_json::to_string(&RunConfig {
+            case: String::new(),
+            profile: None,
+            ..resolved.clone()
+        })
+    } else {
+        serde_json::to_string(&(
+            &resolved.method,
+            resolved.seed,
+            &resolved.env,
+            &resolved.opf,
+            &resolved.devices,
+        ))
+    }
+    .map_err(|e| e.to_string())?;
+    let provenance = Provenance::new(&net, &specs, &profile, &key_json);
+    resolved.provenance = Some(provenance.clone());
     Ok(Setup {
         net,
         devices,
         profile: Arc::new(profile),
-        scenario,
+        resolved,
+        provenance,
     })
 }
 
 /// The cached action table of a model-based policy over the run's days (computed once
-/// per case, model, seed, days and settings; shared by every method of a sweep).
+/// per content key; shared by every method and process of a sweep).
 fn action_table(
-    cfg: &RunConfig,
     setup: &Setup,
     model: Method,
     ctx: &RunContext<'_>,
 ) -> Result<Arc<ActionTable>, RunError> {
-    let first = cfg.env.first_day * STEPS_PER_DAY;
-    let n = cfg.env.days * STEPS_PER_DAY;
-    let fingerprint = serde_json::json!({
-        "case": setup.net.name, "devices": setup.devices.devices(), "opf": cfg.opf,
-        "scenario": setup.scenario, "profile": cfg.profile, "model": model,
-    })
-    .to_string();
-    let path: PathBuf = ctx.out_dir.join("cache").join(format!(
-        "{}-{}-s{}-t{first}-{n}-{:016x}.json",
-        setup.net.name,
-        model.label(),
-        cfg.seed,
-        fnv1a(fingerprint.as_bytes())
-    ));
-    if let Some(t) = ActionTable::load(&path) {
-        return Ok(Arc::new(t));
-    }
-    let setup_err = |e: crate::opf::OpfError| RunError::Setup {
-        run: cfg.name(),
-        message: e.to_string(),
+    let cfg = &setup.resolved;
+    let model = match model {
+        Method::Mbo => PolicyModel::Accurate,
+        _ => PolicyModel::Approximate {
+            rx_scale: cfg.opf.rx_scale.ok_or_else(|| RunError::Config {
+                run: cfg.name(),
+                message: "AMBO needs opf.rx_scale (the embedded feeders have the paper's; give it for any other case)".into(),
+            })?,
+        },
     };
-    let mut policy = match model {
-        Method::Mbo => {
-            ModelBasedPolicy::new(&setup.net, &setup.devices, PolicyModel::Accurate, &cfg.opf)
-        }
-        _ => ModelBasedPolicy::ambo(&setup.net, &setup.devices, &cfg.opf),
-    }
-    .map_err(setup_err)?;
-    let table = ActionTable::compute(
-        &mut policy,
-        &setup.profile,
-        &setup.scenario,
-        cfg.seed,
-        first,
-        n,
-        |_| {},
-    )
-    .map_err(setup_err)?;
-    table.save(&path)?;
-    Ok(Arc::new(table))
+    let spec = TableSpec {
+        net: &setup.net,
+        devices: &setup.devices,
+        profile: &setup.profile,
+        scenario: cfg.env.scenario.as_ref().expect("resolved"),
+        opf: &cfg.opf,
+        model,
+        seed: cfg.seed,
+        steps: (
+            cfg.env.first_day * STEPS_PER_DAY,
+            cfg.env.days * STEPS_PER_DAY,
+        ),
+    };
+    cached_table(&ctx.out_dir.join("cache"), &spec)
+        .map(Arc::new)
+        .map_err(|e| match e {
+            CacheError::Io(e) => RunError::Io(e),
+            CacheError::Opf(e) => RunError::Setup {
+                run: cfg.name(),
+                message: e.to_string(),
+            },
+        })
 }
 
-/// 64-bit FNV-1a, to name cache files after their settings.
-fn fnv1a(bytes: &[u8]) -> u64 {
-    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
-        (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
-    })
+/// Rates of a run: steps per second before and during learning, and where it resumed.
+struct Rates {
+    per_phase: (Option<f64>, Option<f64>),
+    resumed_at: Option<u64>,
 }
 
 /// The steps of a model-based method, read from its action table, and the table's own
 /// rate (OPF solve plus AC evaluation per step), which a cached table does not show in
 /// the run's wall time.
 fn model_based_rows(
-    cfg: &RunConfig,
     setup: &Setup,
     ctx: &RunContext<'_>,
 ) -> Result<(Vec<StepRow>, Rates), RunError> {
-    let table = action_table(cfg, setup, cfg.method, ctx)?;
-    ctx.progress.inc(table.rows.len() as u64);
-    let c_v = cfg.opf.c_v;
+    let cfg = &setup.resolved;
+    let table = action_table(setup, cfg.method, ctx)?;
+    (ctx.progress)(table.rows.len() as u64);
     let rate = (table.compute_s > 0.0).then(|| table.rows.len() as f64 / table.compute_s);
     let rows = table
         .rows
         .iter()
         .enumerate()
         .map(|(k, r)| {
-            let reward = -r.loss_kw / 1e3 - c_v * r.violation;
+            let reward = reward_total(r.loss_kw, r.violation, cfg.opf.c_v);
             StepRow {
                 step: k as u64 + 1,
                 day: k / STEPS_PER_DAY,
@@ -365,43 +453,49 @@ fn model_based_rows(
             }
         })
         .collect();
-    Ok((rows, (rate, None)))
+    Ok((
+        rows,
+        Rates {
+            per_phase: (rate, None),
+            resumed_at: None,
+        },
+    ))
 }
 
-/// Collects the trainer's per-step records as [`StepRow`]s, times the steps before and
-/// after learning starts, and advances the progress bar.
-struct Recorder<'a> {
+/// Collects the trainer's per-step records as [`StepRow`]s and times the steps before and
+/// after learning starts.
+struct Recorder {
     rows: Vec<StepRow>,
-    progress: &'a ProgressBar,
     started: Instant,
-    /// Time and step count when the first update was recorded.
+    /// Rows already present when this process started (a resumed run).
+    resumed_rows: usize,
+    /// Time and row count when the first update was recorded by this process.
     learning_from: Option<(Instant, usize)>,
 }
 
-impl Recorder<'_> {
-    /// `(steps/s before learning, steps/s while learning)`.
+impl Recorder {
+    /// `(steps/s before learning, steps/s while learning)` of this process's steps.
     fn rates(&self) -> (Option<f64>, Option<f64>) {
         let now = Instant::now();
         let rate = |n: usize, from: Instant, to: Instant| {
             let s = to.duration_since(from).as_secs_f64();
             (n > 0 && s > 0.0).then(|| n as f64 / s)
         };
+        let done = self.rows.len();
         match self.learning_from {
-            Some((t, k)) => (rate(k, self.started, t), rate(self.rows.len() - k, t, now)),
-            None => (rate(self.rows.len(), self.started, now), None),
+            Some((t, k)) => (
+                rate(k - self.resumed_rows, self.started, t),
+                rate(done - k, t, now),
+            ),
+            None => (rate(done - self.resumed_rows, self.started, now), None),
         }
     }
-}
 
-impl MetricsSink for Recorder<'_> {
-    fn record(&mut self, rec: &StepRecord) -> Result<(), MetricsError> {
-        let test = rec
-            .test_reward
-            .clone()
-            .unwrap_or_else(|| rec.train_reward.clone());
+    fn record(&mut self, rec: &StepRecord) {
+        let test = rec.test_reward.as_deref().unwrap_or(&rec.train_reward);
         let (cl, stats) = match &rec.update {
-            Some(u) => (u.critic_loss.clone(), Some(u)),
-            None => (Vec::new(), None),
+            Some(u) => (u.critic_loss.as_slice(), Some(u)),
+            None => (&[][..], None),
         };
         self.rows.push(StepRow {
             step: rec.step,
@@ -420,20 +514,16 @@ impl MetricsSink for Recorder<'_> {
         if rec.update.is_some() && self.learning_from.is_none() {
             self.learning_from = Some((Instant::now(), self.rows.len() - 1));
         }
-        self.progress.inc(1);
-        Ok(())
     }
 }
 
-/// Steps per second before and during learning.
-type Rates = (Option<f64>, Option<f64>);
-
 fn learning_rows(
-    cfg: &RunConfig,
     setup: &Setup,
     ctx: &RunContext<'_>,
     dir: &Path,
+    resume: Option<Checkpoint>,
 ) -> Result<(Vec<StepRow>, Rates), RunError> {
+    let cfg = &setup.resolved;
     let name = cfg.name();
     let setup_err = |message: String| RunError::Setup {
         run: name.clone(),
@@ -449,52 +539,37 @@ fn learning_rows(
     )
     .map_err(|e| setup_err(e.to_string()))?;
     let space = env.action_space().clone();
-    let mut train_cfg = cfg.train.clone();
-    train_cfg.total_steps = (cfg.env.days * STEPS_PER_DAY) as u64;
-    train_cfg.seed = cfg.seed;
-    let mut sac_cfg = cfg.sac.clone();
-    sac_cfg.seed = cfg.seed;
     let mut recorder = Recorder {
-        rows: Vec::with_capacity(train_cfg.total_steps as usize),
-        progress: ctx.progress,
+        rows: Vec::with_capacity(cfg.train.total_steps as usize),
         started: Instant::now(),
+        resumed_rows: 0,
         learning_from: None,
     };
     let ambo_base = |env: &VvcEnv| -> Result<ModelBase, RunError> {
-        let table = action_table(cfg, setup, Method::Ambo, ctx)?;
+        let table = action_table(setup, Method::Ambo, ctx)?;
         let policy = ModelBasedPolicy::ambo(&setup.net, &setup.devices, &cfg.opf)
             .map_err(|e| setup_err(e.to_string()))?;
         Ok(ModelBase::new(policy, env.feed(), Some(table)))
     };
     let lambda =
         |l: f64| ResidualMap::new(space.clone(), l as f32).map_err(|e| setup_err(e.to_string()));
+    let stage = StageRun {
+        setup,
+        ctx,
+        dir,
+        resume,
+    };
     match cfg.method {
         Method::Drl => {
             let mut base = ConstantBase::center(&space);
-            train_stage(
-                &mut env,
-                &mut base,
-                lambda(1.0)?,
-                &sac_cfg,
-                &train_cfg,
-                &mut recorder,
-                &name,
-            )?;
+            stage.train(&mut env, &mut base, lambda(1.0)?, &mut recorder)?;
         }
         Method::Rdrl { lambda: l } => {
             let mut base = ambo_base(&env)?;
             let map = lambda(l)?;
-            let actor = train_stage(
-                &mut env,
-                &mut base,
-                map.clone(),
-                &sac_cfg,
-                &train_cfg,
-                &mut recorder,
-                &name,
-            )?;
-            let stage = Residual::new(base, actor, map).map_err(|e| setup_err(e.to_string()))?;
-            stage
+            let actor = stage.train(&mut env, &mut base, map.clone(), &mut recorder)?;
+            let trained = Residual::new(base, actor, map).map_err(|e| setup_err(e.to_string()))?;
+            trained
                 .save(dir.join("stage.safetensors"))
                 .map_err(|e| setup_err(e.to_string()))?;
         }
@@ -504,49 +579,108 @@ fn learning_rows(
             let mut base: Residual<ModelBase, GaussianActor> =
                 Residual::load(ambo_base(&env)?, &path)
                     .map_err(|e| setup_err(format!("{}: {e}", path.display())))?;
-            train_stage(
-                &mut env,
-                &mut base,
-                lambda(lambda2)?,
-                &sac_cfg,
-                &train_cfg,
-                &mut recorder,
-                &name,
-            )?;
+            if base.map().space() != &space {
+                return Err(setup_err(format!(
+                    "{}: the stored stage's action box {:?}..{:?} is not this environment's {:?}..{:?}",
+                    path.display(),
+                    base.map().space().lo(),
+                    base.map().space().hi(),
+                    space.lo(),
+                    space.hi()
+                )));
+            }
+            stage.train(&mut env, &mut base, lambda(lambda2)?, &mut recorder)?;
         }
         Method::Mbo | Method::Ambo => unreachable!("model-based methods do not train"),
     }
-    let rates = recorder.rates();
+    let rates = Rates {
+        per_phase: recorder.rates(),
+        resumed_at: (recorder.resumed_rows > 0).then_some(recorder.resumed_rows as u64),
+    };
     Ok((recorder.rows, rates))
 }
 
-/// Trains one residual stage with a fresh two-critic SAC and returns its actor.
-fn train_stage<B: BasePolicy>(
-    env: &mut VvcEnv,
-    base: &mut B,
-    map: ResidualMap,
-    sac: &rdrl::sac::SacConfig,
-    train_cfg: &rdrl::trainer::TrainConfig,
-    recorder: &mut Recorder<'_>,
-    name: &str,
-) -> Result<GaussianActor, RunError> {
-    let train_err = |source: TrainError| RunError::Train {
-        run: name.to_string(),
-        source,
-    };
-    let spec = env.reward_spec().clone();
-    let mut learner = Sac::new(
-        sac.clone(),
-        env.observation_dim(),
-        env.action_space().dim(),
-        spec,
-    )
-    .map_err(|e| RunError::Setup {
-        run: name.to_string(),
-        message: format!("cannot build the learner: {e}"),
-    })?;
-    train(env, base, &mut learner, &map, train_cfg, recorder).map_err(train_err)?;
-    Ok(learner.actor().clone())
+/// One residual stage trained with a fresh two-critic SAC, checkpointed at day
+/// boundaries and resumed from `resume`.
+struct StageRun<'a> {
+    setup: &'a Setup,
+    ctx: &'a RunContext<'a>,
+    dir: &'a Path,
+    resume: Option<Checkpoint>,
+}
+
+impl StageRun<'_> {
+    /// Trains the stage and returns its actor.
+    fn train<B: BasePolicy>(
+        self,
+        env: &mut VvcEnv,
+        base: &mut B,
+        map: ResidualMap,
+        recorder: &mut Recorder,
+    ) -> Result<GaussianActor, RunError> {
+        let cfg = &self.setup.resolved;
+        let name = cfg.name();
+        let train_err = |source: TrainError| RunError::Train {
+            run: name.clone(),
+            source,
+        };
+        let ckpt_err = |e: rdrl::CheckpointError| RunError::Setup {
+            run: name.clone(),
+            message: format!("{}: {e}", self.dir.join(CHECKPOINT_FILE).display()),
+        };
+        let spec = env.reward_spec().clone();
+        let mut learner = Sac::new(
+            cfg.sac.clone(),
+            env.observation_dim(),
+            env.action_space().dim(),
+            spec,
+        )
+        .map_err(|e| RunError::Setup {
+            run: name.clone(),
+            message: format!("cannot build the learner: {e}"),
+        })?;
+        let mut trainer =
+            Trainer::new(env, base, &mut learner, &map, &cfg.train).map_err(train_err)?;
+        if let Some(ckpt) = &self.resume {
+            trainer.load_state(ckpt).map_err(ckpt_err)?;
+            recorder.rows = ckpt.meta("run.rows").map_err(ckpt_err)?;
+            if recorder.rows.len() as u64 != trainer.steps_done() {
+                return Err(ckpt_err(rdrl::CheckpointError::Invalid {
+                    name: "run.rows".into(),
+                    reason: format!(
+                        "{} rows for step {}",
+                        recorder.rows.len(),
+                        trainer.steps_done()
+                    ),
+                }));
+            }
+            recorder.resumed_rows = recorder.rows.len();
+            (self.ctx.progress)(trainer.steps_done());
+        }
+        let mut last_checkpoint = Instant::now();
+        while !trainer.is_finished() {
+            let rec = trainer.step().map_err(train_err)?;
+            recorder.record(&rec);
+            (self.ctx.progress)(1);
+            let day_end = rec.step % STEPS_PER_DAY as u64 == 0;
+            if day_end
+                && !trainer.is_finished()
+                && last_checkpoint.elapsed().as_secs_f64() >= self.ctx.checkpoint_every_s
+            {
+                let mut ckpt = Checkpoint::default();
+                trainer.save_state(&mut ckpt).map_err(ckpt_err)?;
+                ckpt.set_meta("run.key", &self.setup.provenance.run_key)
+                    .map_err(ckpt_err)?;
+                ckpt.set_meta("run.rows", &recorder.rows)
+                    .map_err(ckpt_err)?;
+                ckpt.write(self.dir.join(CHECKPOINT_FILE))
+                    .map_err(ckpt_err)?;
+                last_checkpoint = Instant::now();
+            }
+        }
+        drop(trainer);
+        Ok(learner.actor().clone())
+    }
 }
 
 /// Mean of the values that are present; `None` if none is.
@@ -575,19 +709,14 @@ pub fn day_rows(rows: &[StepRow]) -> Vec<DayRow> {
         .collect()
 }
 
-fn summarise(
-    cfg: &RunConfig,
-    case: &str,
-    rows: &[StepRow],
-    days: &[DayRow],
-    wall_s: f64,
-) -> RunSummary {
+fn summarise(setup: &Setup, rows: &[StepRow], days: &[DayRow], wall_s: f64) -> RunSummary {
+    let cfg = &setup.resolved;
     let k = FINAL_DAYS.min(days.len());
     let tail = &days[days.len() - k..];
     let mean = |f: fn(&DayRow) -> f64| tail.iter().map(f).sum::<f64>() / k as f64;
     RunSummary {
         name: cfg.name(),
-        case: case.to_string(),
+        case: setup.net.name.clone(),
         method: cfg.method,
         seed: cfg.seed,
         days: days.len(),
@@ -603,6 +732,8 @@ fn summarise(
         final_critic_loss_p: mean_of_some(tail.iter().map(|d| d.critic_loss_p)),
         final_critic_loss_v: mean_of_some(tail.iter().map(|d| d.critic_loss_v)),
         final_days: k,
+        resumed_at_step: None,
+        provenance: setup.provenance.clone(),
     }
 }
 

@@ -108,6 +108,16 @@ impl AcEvaluator {
         Ok(eval)
     }
 
+    /// The power flow, for its warm start (checkpoints).
+    pub fn power_flow(&self) -> &PowerFlow {
+        &self.pf
+    }
+
+    /// The power flow, mutably (to restore its warm start).
+    pub fn power_flow_mut(&mut self) -> &mut PowerFlow {
+        &mut self.pf
+    }
+
     /// The power-flow solution of the last successful evaluation.
     pub fn last_solution(&self) -> Option<&PfSolution> {
         self.last.as_ref()

@@ -212,6 +212,31 @@ impl PowerFlow {
         self.va.fill(self.net.slack_va_rad);
     }
 
+    /// The warm start of the next solve: `(vm, va)` of the last converged solution, p.u.
+    /// and rad (what a checkpoint must keep for the next solve to be bit-identical).
+    pub fn warm_start(&self) -> (&[f64], &[f64]) {
+        (&self.vm, &self.va)
+    }
+
+    /// Sets the warm start (e.g. from a checkpoint); refuses a wrong length or a
+    /// non-finite value and then changes nothing.
+    pub fn set_warm_start(&mut self, vm: &[f64], va: &[f64]) -> Result<(), PfError> {
+        let n = self.net.n_bus();
+        if vm.len() != n || va.len() != n {
+            return Err(PfError::Input(format!(
+                "warm start has {} magnitudes and {} angles, the network has {n} buses",
+                vm.len(),
+                va.len()
+            )));
+        }
+        if !vm.iter().chain(va).all(|x| x.is_finite()) {
+            return Err(PfError::Input("non-finite warm start".into()));
+        }
+        self.vm.copy_from_slice(vm);
+        self.va.copy_from_slice(va);
+        Ok(())
+    }
+
     /// Solves from the case's initial point.
     pub fn solve_cold(
         &mut self,

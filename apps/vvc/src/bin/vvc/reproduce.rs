@@ -32,6 +32,10 @@ pub struct Args {
     /// Include the λ sweep 0.1 … 1.0 of RDRL and BRDRL (on by default with `--preset paper`).
     #[arg(long)]
     sweep: Option<bool>,
+    /// Run only the units of these methods (comma-separated labels as in run names:
+    /// mbo, ambo, drl, rdrl-l0.5, rdrl-l1, brdrl-l0.5-0.2, …); default all.
+    #[arg(long, value_delimiter = ',')]
+    methods: Vec<String>,
     /// Run only slice K of N of the grid (1-based, e.g. a Slurm array task); merge with `vvc report`.
     #[arg(long)]
     shard: Option<String>,
@@ -39,13 +43,21 @@ pub struct Args {
     /// embedded 401-day profile.
     #[arg(long)]
     profile: Option<String>,
-    /// Output directory.
+    /// Output directory; any number of processes (shards, cluster jobs) may share it.
     #[arg(long, default_value = "runs")]
     out: PathBuf,
+    /// Minimum wall time between two checkpoints of a learning run, seconds (written at
+    /// day boundaries; 0 = every simulated day). A rerun of the same command resumes.
+    #[arg(long, default_value_t = 60.0)]
+    checkpoint_every: f64,
 }
 
 /// Runs the command.
 pub fn run_cmd(args: &Args) -> Result<()> {
+    if args.jobs == 0 {
+        bail!("--jobs must be at least 1");
+    }
+    crate::train::check_checkpoint_every(args.checkpoint_every)?;
     let spec = GridSpec {
         cases: args.cases.clone(),
         seeds: args.seeds.clone(),
@@ -55,9 +67,27 @@ pub fn run_cmd(args: &Args) -> Result<()> {
         profile: args.profile.clone(),
     };
     let mut todo = units(&spec);
+    if !args.methods.is_empty() {
+        let mut known: Vec<String> = todo.iter().map(|u| u.runs[0].method.label()).collect();
+        known.dedup();
+        if let Some(bad) = args.methods.iter().find(|m| !known.contains(m)) {
+            bail!(
+                "--methods: `{bad}` is not a method of this grid ({})",
+                known.join(", ")
+            );
+        }
+        todo.retain(|u| args.methods.contains(&u.runs[0].method.label()));
+    }
     if let Some(s) = &args.shard {
         let (k, n) = parse_shard(s).map_err(anyhow::Error::msg)?;
         todo = shard(todo, k, n);
+    }
+    if todo.is_empty() {
+        eprintln!(
+            "shard {}: no units of this grid fall into this shard; nothing to do",
+            args.shard.as_deref().unwrap_or("")
+        );
+        return Ok(());
     }
     let total: u64 = todo.iter().map(|u| u.steps()).sum();
     // A boost's first stage is a run of its own.
@@ -79,7 +109,8 @@ pub fn run_cmd(args: &Args) -> Result<()> {
         args.jobs,
         &RunContext {
             out_dir: &args.out,
-            progress: &bar,
+            progress: &|n| bar.inc(n),
+            checkpoint_every_s: args.checkpoint_every,
         },
     );
     bar.finish_and_clear();

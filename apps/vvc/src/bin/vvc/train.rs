@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use vvc::experiment::{run, Method, Preset, RunConfig, RunContext};
 
 use crate::progress::steps_bar;
@@ -11,26 +11,26 @@ use crate::progress::steps_bar;
 #[derive(clap::Args)]
 pub struct Args {
     /// An embedded case (case33bw, case69, case118zh) or a MATPOWER .m file.
-    #[arg(long, default_value = "case33bw")]
-    case: String,
-    /// mbo, ambo, drl, rdrl, rdrl-e or brdrl.
-    #[arg(long, default_value = "rdrl")]
-    method: String,
-    /// Residual scale λ of RDRL, or of BRDRL's first stage.
-    #[arg(long, default_value_t = 0.5)]
-    lambda: f64,
-    /// Residual scale of BRDRL's boosting stage.
-    #[arg(long, default_value_t = 0.2)]
-    lambda2: f64,
+    #[arg(long)]
+    case: Option<String>,
+    /// mbo, ambo, drl, rdrl, rdrl-e or brdrl [default: rdrl].
+    #[arg(long)]
+    method: Option<String>,
+    /// Residual scale λ of RDRL, or of BRDRL's first stage [default: 0.5].
+    #[arg(long)]
+    lambda: Option<f64>,
+    /// Residual scale of BRDRL's boosting stage [default: 0.2].
+    #[arg(long)]
+    lambda2: Option<f64>,
     /// Training days (default: the preset's).
     #[arg(long)]
     days: Option<usize>,
-    /// Seed of scenarios, networks and exploration.
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
-    /// Settings preset.
-    #[arg(long, value_enum, default_value_t = Preset::Paper)]
-    preset: Preset,
+    /// Seed of scenarios, networks and exploration [default: 0].
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Settings preset [default: paper].
+    #[arg(long, value_enum)]
+    preset: Option<Preset>,
     /// A TOML run configuration (as written to runs/<name>/config.toml); replaces the
     /// flags above.
     #[arg(long)]
@@ -42,36 +42,50 @@ pub struct Args {
     /// Output directory.
     #[arg(long, default_value = "runs")]
     out: PathBuf,
+    /// Minimum wall time between two checkpoints of a learning run, seconds (written at
+    /// day boundaries; 0 = every simulated day). A rerun of the same command resumes.
+    #[arg(long, default_value_t = 60.0)]
+    checkpoint_every: f64,
 }
 
 /// Runs the command.
 pub fn run_cmd(args: &Args) -> Result<()> {
     let cfg: RunConfig = match &args.config {
         Some(path) => {
+            refuse_with_config(args)?;
             let text = std::fs::read_to_string(path)
                 .with_context(|| format!("cannot read {}", path.display()))?;
             toml::from_str(&text)
                 .with_context(|| format!("{}: invalid run configuration", path.display()))?
         }
         None => {
-            let method = Method::parse(&args.method, args.lambda, args.lambda2)
-                .map_err(anyhow::Error::msg)?;
+            let method = Method::parse(
+                args.method.as_deref().unwrap_or("rdrl"),
+                args.lambda.unwrap_or(0.5),
+                args.lambda2.unwrap_or(0.2),
+            )
+            .map_err(anyhow::Error::msg)?;
             RunConfig {
                 profile: args.profile.clone(),
-                ..args
-                    .preset
-                    .run_config(&args.case, method, args.seed, args.days)
+                ..args.preset.unwrap_or(Preset::Paper).run_config(
+                    args.case.as_deref().unwrap_or("case33bw"),
+                    method,
+                    args.seed.unwrap_or(0),
+                    args.days,
+                )
             }
         }
     };
     cfg.validate().map_err(anyhow::Error::msg)?;
+    check_checkpoint_every(args.checkpoint_every)?;
     let total = cfg.env.days as u64 * 96 * if cfg.first_stage().is_some() { 2 } else { 1 };
     let bar = steps_bar(total, &cfg.name());
     let summary = run(
         &cfg,
         &RunContext {
             out_dir: &args.out,
-            progress: &bar,
+            progress: &|n| bar.inc(n),
+            checkpoint_every_s: args.checkpoint_every,
         },
     )?;
     bar.finish_and_clear();
@@ -87,5 +101,38 @@ pub fn run_cmd(args: &Args) -> Result<()> {
         summary.final_test_violation,
         args.out.join(&summary.name).display()
     );
+    Ok(())
+}
+
+/// With `--config` the file is the whole run: a flag that would change it is an error,
+/// not silently ignored.
+fn refuse_with_config(args: &Args) -> Result<()> {
+    let given: Vec<&str> = [
+        ("--case", args.case.is_some()),
+        ("--method", args.method.is_some()),
+        ("--lambda", args.lambda.is_some()),
+        ("--lambda2", args.lambda2.is_some()),
+        ("--days", args.days.is_some()),
+        ("--seed", args.seed.is_some()),
+        ("--preset", args.preset.is_some()),
+        ("--profile", args.profile.is_some()),
+    ]
+    .into_iter()
+    .filter_map(|(flag, set)| set.then_some(flag))
+    .collect();
+    if !given.is_empty() {
+        bail!(
+            "--config gives the whole run; {} would be ignored: set it in the configuration file instead",
+            given.join(", ")
+        );
+    }
+    Ok(())
+}
+
+/// `--checkpoint-every` is a finite, non-negative number of seconds.
+pub fn check_checkpoint_every(seconds: f64) -> Result<()> {
+    if !(seconds.is_finite() && seconds >= 0.0) {
+        bail!("--checkpoint-every must be a non-negative number of seconds, got {seconds}");
+    }
     Ok(())
 }
