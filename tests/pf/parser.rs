@@ -100,7 +100,7 @@ fn embedded_cases_parse_and_non_ascii_comments_are_fine() {
 
 #[test]
 fn unrecognised_statement_names_line_and_text() {
-    let e = err(&with_line(16, "mpc.bus(:, PD) = mpc.bus(:, PD) * 2;"));
+    let e = err(&with_line(16, "plot(mpc.bus(:, PD) * 2);"));
     assert_eq!(e.line, Some(16));
     assert!(
         matches!(e.kind, ParseErrorKind::UnrecognisedStatement(ref s) if s.contains("* 2")),

@@ -140,7 +140,7 @@ pub enum DeviceError {
         got: usize,
     },
     /// A scenario value that is NaN or infinite.
-    #[error("scenario {field}[{index}] is not finite: {value}")]
+    #[error("scenario {field}[{index}] is not finite: {value:?}")]
     ScenarioNonFinite {
         /// `load_multiplier` or `der_p_mw`.
         field: &'static str,
@@ -149,9 +149,134 @@ pub enum DeviceError {
         /// The value.
         value: f64,
     },
+    /// A scenario value that is negative (a load multiplier or an IB-ER output).
+    #[error("scenario {field}[{index}] is negative: {value:?} (loads and IB-ER outputs are >= 0)")]
+    ScenarioNegative {
+        /// `load_multiplier` or `der_p_mw`.
+        field: &'static str,
+        /// Position of the value.
+        index: usize,
+        /// The value.
+        value: f64,
+    },
+    /// A scenario value beyond any physical meaning.
+    #[error("scenario {field}[{index}] = {value:?} is out of range (at most {limit})")]
+    ScenarioOutOfRange {
+        /// `load_multiplier` or `der_p_mw`.
+        field: &'static str,
+        /// Position of the value.
+        index: usize,
+        /// The value.
+        value: f64,
+        /// The largest value accepted.
+        limit: f64,
+    },
+    /// A devices file that cannot be read or does not describe devices.
+    #[error("{file}: {message}")]
+    File {
+        /// The devices file.
+        file: String,
+        /// What is wrong, with the field (and for TOML the line) where the parser tells.
+        message: String,
+    },
     /// A device reactive-power vector of the wrong length or with a non-finite entry.
     #[error("device reactive powers: {0}")]
     BadQ(String),
+}
+
+/// Largest load multiplier a scenario may hold (the paper's are below 1.2).
+pub const MAX_LOAD_MULTIPLIER: f64 = 100.0;
+
+/// Most devices a devices file may list.
+pub const MAX_DEVICES: usize = 10_000;
+
+/// The shape of a devices file: `[[devices]]` tables in TOML, `{"devices": [...]}` or a
+/// bare list in JSON.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct DevicesFile {
+    devices: Vec<Device>,
+}
+
+/// Reads a devices file: TOML (`.toml`) or JSON (anything else), each device in the
+/// [`Device`] format (`kind` = `"IbEr"` or `"Svg"`, `bus_number`, `q_max_mvar`,
+/// `p_max_mw`; unknown fields are errors):
+///
+/// ```toml
+/// [[devices]]
+/// kind = "IbEr"
+/// bus_number = 18
+/// q_max_mvar = 2.0
+/// p_max_mw = 1.5
+/// ```
+///
+/// or `[{"kind": "Svg", "bus_number": 33, "q_max_mvar": 2.0, "p_max_mw": 0.0}]`.
+/// Checks what needs no network (at least one device, at most [`MAX_DEVICES`], bounds
+/// finite and non-negative, an SVG without active power); [`DeviceSet::for_network`]
+/// then checks the buses. Every error names the file.
+pub fn load_devices(path: &std::path::Path) -> Result<Vec<Device>, DeviceError> {
+    let file = path.display().to_string();
+    let fail = |message: String| DeviceError::File {
+        file: file.clone(),
+        message,
+    };
+    let text = std::fs::read_to_string(path).map_err(|e| fail(format!("cannot read: {e}")))?;
+    let is_toml = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("toml"));
+    parse_devices(&text, &file, is_toml)
+}
+
+/// Parses the text of a devices file (see [`load_devices`]); `file` names it in errors.
+pub fn parse_devices(text: &str, file: &str, is_toml: bool) -> Result<Vec<Device>, DeviceError> {
+    let fail = |message: String| DeviceError::File {
+        file: file.to_string(),
+        message,
+    };
+    let devices = if is_toml {
+        toml::from_str::<DevicesFile>(text)
+            .map_err(|e| fail(format!("not a TOML devices file ([[devices]] tables): {e}")))?
+            .devices
+    } else {
+        // Parse as a value first so that the error of the matching shape is reported.
+        let value: serde_json::Value =
+            serde_json::from_str(text).map_err(|e| fail(format!("not JSON: {e}")))?;
+        let shaped = match value {
+            serde_json::Value::Array(_) => serde_json::from_value::<Vec<Device>>(value),
+            _ => serde_json::from_value::<DevicesFile>(value).map(|f| f.devices),
+        };
+        shaped.map_err(|e| {
+            fail(format!(
+                "not a list of devices ({{\"kind\", \"bus_number\", \"q_max_mvar\", \"p_max_mw\"}}): {e}"
+            ))
+        })?
+    };
+    if devices.is_empty() {
+        return Err(fail("lists no device".into()));
+    }
+    if devices.len() > MAX_DEVICES {
+        return Err(fail(format!(
+            "lists {} devices, at most {MAX_DEVICES} are accepted",
+            devices.len()
+        )));
+    }
+    for (k, d) in devices.iter().enumerate() {
+        for (field, value) in [("q_max_mvar", d.q_max_mvar), ("p_max_mw", d.p_max_mw)] {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(fail(format!(
+                    "device {k} (bus {}): {field} must be finite and non-negative, got {value}",
+                    d.bus_number
+                )));
+            }
+        }
+        if d.kind == DeviceKind::Svg && d.p_max_mw != 0.0 {
+            return Err(fail(format!(
+                "device {k} (bus {}): an SVG has no active power, p_max_mw must be 0, got {}",
+                d.bus_number, d.p_max_mw
+            )));
+        }
+    }
+    Ok(devices)
 }
 
 /// The devices of one network, validated against it, with their dense bus indices.
@@ -310,11 +435,23 @@ impl Scenario {
         }
     }
 
-    /// Checks lengths (one multiplier per bus, one power per IB-ER) and finiteness.
+    /// Checks lengths (one multiplier per bus, one power per IB-ER), finiteness, signs
+    /// (both non-negative) and ranges (multipliers at most [`MAX_LOAD_MULTIPLIER`], IB-ER
+    /// outputs at most `MAX_POWER_PU × base_mva`).
     pub fn validate(&self, net: &Network, devices: &DeviceSet) -> Result<(), DeviceError> {
-        for (field, v, expected) in [
-            ("load_multiplier", &self.load_multiplier, net.n_bus()),
-            ("der_p_mw", &self.der_p_mw, devices.n_ib_er()),
+        for (field, v, expected, limit) in [
+            (
+                "load_multiplier",
+                &self.load_multiplier,
+                net.n_bus(),
+                MAX_LOAD_MULTIPLIER,
+            ),
+            (
+                "der_p_mw",
+                &self.der_p_mw,
+                devices.n_ib_er(),
+                crate::case::MAX_POWER_PU * net.base_mva,
+            ),
         ] {
             if v.len() != expected {
                 return Err(DeviceError::ScenarioLength {
@@ -328,6 +465,21 @@ impl Scenario {
                     field,
                     index,
                     value: v[index],
+                });
+            }
+            if let Some(index) = v.iter().position(|&x| x < 0.0) {
+                return Err(DeviceError::ScenarioNegative {
+                    field,
+                    index,
+                    value: v[index],
+                });
+            }
+            if let Some(index) = v.iter().position(|&x| x > limit) {
+                return Err(DeviceError::ScenarioOutOfRange {
+                    field,
+                    index,
+                    value: v[index],
+                    limit,
                 });
             }
         }

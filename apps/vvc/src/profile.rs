@@ -25,6 +25,16 @@ pub const STEPS_PER_DAY: usize = 96;
 /// The embedded 401-day profile (`apps/vvc/data/profiles/load_gen_96.csv`).
 const EMBEDDED_CSV: &str = include_str!("../data/profiles/load_gen_96.csv");
 
+/// Lowest generation level accepted: readings in `[-GEN_NOISE_FLOOR, 0)` are sensor
+/// noise around zero (the embedded profile has −0.0019 every night) and count as 0.
+pub const GEN_NOISE_FLOOR: f64 = 0.01;
+
+/// Largest load or generation level accepted (profiles are normalised to a maximum of 1).
+pub const MAX_LEVEL: f64 = 100.0;
+
+/// Most days a profile may hold (about 270 years; the embedded one has 401).
+pub const MAX_DAYS: usize = 100_000;
+
 /// A profile that could not be read.
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum ProfileError {
@@ -90,7 +100,9 @@ impl Profile {
 
     /// Parses a CSV with a header naming at least the columns `load` and `gen` (others,
     /// such as `step,day,slot`, are ignored); one row per 15-minute step, whole days only.
-    /// Values must be finite, and loads non-negative.
+    /// Values must be finite and at most [`MAX_LEVEL`]; loads non-negative, generation
+    /// at least `-GEN_NOISE_FLOOR` (the authors' data has readings of −0.0019 at night,
+    /// which count as zero). At most [`MAX_DAYS`] days.
     pub fn parse_csv(text: &str, file: &str) -> Result<Profile, ProfileError> {
         let mut reader = csv::ReaderBuilder::new()
             .trim(csv::Trim::All)
@@ -135,10 +147,37 @@ impl Profile {
             if load < 0.0 {
                 return Err(row_err(line, format!("`load` value {load} is negative")));
             }
+            let gen = field(gen_col, "gen")?;
+            if gen < -GEN_NOISE_FLOOR {
+                return Err(row_err(
+                    line,
+                    format!(
+                        "`gen` value {gen:?} is negative (only readings down to -{GEN_NOISE_FLOOR}, \
+                         sensor noise around zero, are accepted and then count as 0)"
+                    ),
+                ));
+            }
+            for (name, v) in [("load", load), ("gen", gen)] {
+                if v > MAX_LEVEL {
+                    return Err(row_err(
+                        line,
+                        format!(
+                            "`{name}` value {v:?} is out of range: profile levels are normalised \
+                             (maximum 1.0), at most {MAX_LEVEL} is accepted"
+                        ),
+                    ));
+                }
+            }
             profile.load.push(load);
-            profile.gen.push(field(gen_col, "gen")?);
+            profile.gen.push(gen);
         }
         let rows = profile.load.len();
+        if rows > MAX_DAYS * STEPS_PER_DAY {
+            return Err(row_err(
+                rows + 1,
+                format!("more than {MAX_DAYS} days of {STEPS_PER_DAY} steps"),
+            ));
+        }
         if rows == 0 || rows % STEPS_PER_DAY != 0 {
             return Err(ProfileError::PartialDay {
                 file: file.to_string(),

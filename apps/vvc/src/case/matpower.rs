@@ -11,6 +11,7 @@ use std::collections::HashMap;
 
 use thiserror::Error;
 
+use super::expr::{self, ExprError, Parser, Tok};
 use super::{BranchRow, BusRow, BusType, Case, GenRow};
 
 /// A MATPOWER file could not be read; carries the file, the 1-based line and what is wrong.
@@ -29,7 +30,7 @@ pub struct ParseError {
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum ParseErrorKind {
     /// A statement that is none of the recognised forms.
-    #[error("unrecognised statement `{0}` (only mpc.version, mpc.baseMVA, the bus/gen/branch/gencost matrices and MATPOWER's unit-conversion statements are understood)")]
+    #[error("unrecognised statement `{0}` (understood: mpc.version, the bus/gen/branch/gencost matrices, idx_bus/idx_gen/idx_brch/define_constants, and assignments `name = …`, `mpc.baseMVA = …`, `mpc.TABLE(:, cols) = …` of element-wise arithmetic on scalars and columns)")]
     UnrecognisedStatement(String),
     /// A matrix block opened on this line never closes with `]`.
     #[error("matrix `mpc.{0}` opened here is never closed with `]`")]
@@ -53,7 +54,7 @@ pub enum ParseErrorKind {
         token: String,
     },
     /// A cell holds a value its column does not allow.
-    #[error("`mpc.{field}` column {column} ({name}) has invalid value {value}")]
+    #[error("`mpc.{field}` column {column} ({name}) has invalid value {value:?}: {rule}")]
     BadValue {
         /// The matrix.
         field: String,
@@ -63,7 +64,30 @@ pub enum ParseErrorKind {
         name: &'static str,
         /// The value.
         value: f64,
+        /// What the column allows.
+        rule: &'static str,
     },
+    /// A scalar field holds a value it does not allow.
+    #[error("`mpc.{field} = {value:?}` is invalid: {rule}")]
+    BadScalar {
+        /// The field.
+        field: &'static str,
+        /// The value.
+        value: f64,
+        /// What the field allows.
+        rule: &'static str,
+    },
+    /// A recognised statement that cannot be executed (sizes, indices, non-finite results).
+    #[error("cannot execute `{text}`: {reason}")]
+    Statement {
+        /// The statement.
+        text: String,
+        /// Why.
+        reason: String,
+    },
+    /// A required matrix is present but has no rows.
+    #[error("`mpc.{0}` is empty (a case needs at least one row)")]
+    Empty(&'static str),
     /// Text after the closing `]` of a matrix.
     #[error("unexpected text `{0}` after the closing `]`")]
     TrailingText(String),
@@ -130,6 +154,43 @@ const IDX_BRCH: [&str; 21] = [
     "MU_ANGMAX",
 ];
 
+/// MATPOWER's `idx_gen` output names, in order.
+const IDX_GEN: [&str; 25] = [
+    "GEN_BUS",
+    "PG",
+    "QG",
+    "QMAX",
+    "QMIN",
+    "VG",
+    "MBASE",
+    "GEN_STATUS",
+    "PMAX",
+    "PMIN",
+    "PC1",
+    "PC2",
+    "QC1MIN",
+    "QC1MAX",
+    "QC2MIN",
+    "QC2MAX",
+    "RAMP_AGC",
+    "RAMP_10",
+    "RAMP_30",
+    "RAMP_Q",
+    "APF",
+    "MU_PMAX",
+    "MU_PMIN",
+    "MU_QMAX",
+    "MU_QMIN",
+];
+
+/// Largest magnitude of a bus load, shunt or generator output, in multiples of
+/// `baseMVA`: beyond it a power flow cannot mean anything (1e4 p.u. is 100 GW on a
+/// 10 MVA base).
+pub const MAX_POWER_PU: f64 = 1e4;
+
+/// Largest bus number accepted (bus numbers are exact integers well below it).
+const MAX_BUS_NUMBER: f64 = u32::MAX as f64;
+
 /// Minimum widths of the matrices (MATPOWER's required columns).
 const MIN_COLUMNS: [(&str, usize); 4] = [("bus", 13), ("gen", 10), ("branch", 11), ("gencost", 4)];
 
@@ -173,7 +234,9 @@ pub fn parse_matpower(text: &str, file: &str) -> Result<Case, ParseError> {
         if let Some((field, rest)) = matrix_opening(stmt) {
             i = reader.read_matrix(&lines, i, line_no, field, rest)?;
         } else {
-            reader.statement(line_no, stmt)?;
+            for part in stmt.split(';').map(str::trim).filter(|p| !p.is_empty()) {
+                reader.statement(line_no, part)?;
+            }
         }
     }
     reader.finish(file)
@@ -212,6 +275,21 @@ fn matrix_opening(stmt: &str) -> Option<(&str, &str)> {
     }
     let rhs = rhs.trim_start().strip_prefix('[')?;
     Some((field, rhs))
+}
+
+impl expr::Env for Reader {
+    fn var(&self, name: &str) -> Option<f64> {
+        self.vars.get(name).copied()
+    }
+    fn base_mva(&self) -> Option<f64> {
+        self.base_mva
+    }
+    fn table(&self, field: &str) -> Option<&[Vec<f64>]> {
+        self.matrices
+            .get(field)
+            .filter(|m| !m.rows.is_empty())
+            .map(|m| m.rows.as_slice())
+    }
 }
 
 impl Reader {
@@ -280,6 +358,22 @@ impl Reader {
             (line_no, text) = (*l, t.clone());
             next += 1;
         }
+        // Checks that no unit-conversion statement can change (signs, finiteness, types)
+        // run here, so they name the row even when a later statement uses the value.
+        for (r, &l) in matrix.rows.iter().zip(&matrix.lines) {
+            match field {
+                "bus" => {
+                    self.bus_row(r, l)?;
+                }
+                "gen" => {
+                    self.gen_row(r, l)?;
+                }
+                "branch" => {
+                    self.branch_row(r, l)?;
+                }
+                _ => {}
+            }
+        }
         self.matrices.insert(field.to_string(), matrix);
         Ok(next)
     }
@@ -346,29 +440,20 @@ impl Reader {
                 Err(self.err(Some(line), ParseErrorKind::BadVersion(v.into())))
             };
         }
-        if let Some(v) = compact.strip_prefix("mpc.baseMVA=") {
-            if self.base_mva.is_some() {
-                return Err(self.err(Some(line), ParseErrorKind::Duplicate("baseMVA".into())));
-            }
-            return match v.parse::<f64>() {
-                Ok(x) if x.is_finite() && x > 0.0 => {
-                    self.base_mva = Some(x);
-                    Ok(())
+        if compact == "define_constants" {
+            for canon in [&IDX_BUS[..], &IDX_GEN, &IDX_BRCH] {
+                for (col, name) in canon.iter().enumerate() {
+                    self.vars.insert((*name).to_string(), idx_value(canon, col));
                 }
-                _ => Err(self.err(
-                    Some(line),
-                    ParseErrorKind::BadNumber {
-                        field: "baseMVA".into(),
-                        token: v.into(),
-                    },
-                )),
-            };
+            }
+            return Ok(());
         }
         if let Some(lhs) = compact.strip_prefix('[') {
             let (names, func) = lhs.split_once("]=").ok_or_else(unrecognised)?;
             let canon: &[&str] = match func {
                 "idx_bus" => &IDX_BUS,
                 "idx_brch" => &IDX_BRCH,
+                "idx_gen" => &IDX_GEN,
                 _ => return Err(unrecognised()),
             };
             let names: Vec<&str> = names.split(',').collect();
@@ -380,78 +465,123 @@ impl Reader {
             }
             return Ok(());
         }
-        match compact.as_str() {
-            "Vbase=mpc.bus(1,BASE_KV)*1e3" => {
-                let col = self.column("BASE_KV")?;
-                let bus = self.matrix(line, "bus")?;
-                let kv = bus.rows[0][col];
-                self.vars.insert("Vbase".into(), kv * 1e3);
+        self.assign(line, stmt)
+    }
+
+    /// Executes `NAME = expr`, `mpc.baseMVA = expr` or `mpc.TABLE(:, cols) = expr`.
+    fn assign(&mut self, line: usize, stmt: &str) -> Result<(), ParseError> {
+        let text = stmt.trim().trim_end_matches(';').trim_end();
+        let unrecognised = || {
+            self.err(
+                Some(line),
+                ParseErrorKind::UnrecognisedStatement(text.into()),
+            )
+        };
+        let toks = expr::lex(text).map_err(|_| unrecognised())?;
+        let Some(eq) = toks.iter().position(|t| *t == Tok::Op("=")) else {
+            return Err(unrecognised());
+        };
+        let (lhs, rhs) = (&toks[..eq], &toks[eq + 1..]);
+        let fail = |e: ExprError| match e {
+            ExprError::Undefined(name) => self.err(Some(line), ParseErrorKind::Undefined(name)),
+            ExprError::Invalid(reason) => self.err(
+                Some(line),
+                ParseErrorKind::Statement {
+                    text: text.into(),
+                    reason,
+                },
+            ),
+        };
+        let eval = |toks: &[Tok]| -> Result<expr::Val, ParseError> {
+            let mut p = Parser::new(toks, self);
+            let v = p.expr().map_err(fail)?;
+            if !p.at_end() {
+                return Err(unrecognised());
+            }
+            Ok(v)
+        };
+        let scalar = |v: &expr::Val| -> Result<f64, ParseError> {
+            if !v.is_scalar() {
+                return Err(fail(ExprError::Invalid(format!(
+                    "the right-hand side is {}×{}, a scalar is needed",
+                    v.rows, v.cols
+                ))));
+            }
+            Ok(v.data[0])
+        };
+        match lhs {
+            [Tok::Id(name)] if name != "mpc" => {
+                let v = scalar(&eval(rhs)?)?;
+                if !v.is_finite() {
+                    return Err(fail(ExprError::Invalid(format!("`{name}` would be {v}"))));
+                }
+                self.vars.insert(name.clone(), v);
                 Ok(())
             }
-            "Sbase=mpc.baseMVA*1e6" => {
-                let base = self.base_mva.ok_or_else(|| {
-                    self.err(Some(line), ParseErrorKind::Undefined("mpc.baseMVA".into()))
-                })?;
-                self.vars.insert("Sbase".into(), base * 1e6);
+            [Tok::Id(m), Tok::Op("."), Tok::Id(f)] if m == "mpc" && f == "baseMVA" => {
+                if self.base_mva.is_some() {
+                    return Err(self.err(Some(line), ParseErrorKind::Duplicate("baseMVA".into())));
+                }
+                let v = scalar(&eval(rhs)?)?;
+                if !(v.is_finite() && v > 0.0) {
+                    return Err(self.err(
+                        Some(line),
+                        ParseErrorKind::BadScalar {
+                            field: "baseMVA",
+                            value: v,
+                            rule: "must be a positive, finite number (the system base, MVA)",
+                        },
+                    ));
+                }
+                self.base_mva = Some(v);
                 Ok(())
             }
-            "mpc.branch(:,[BR_RBR_X])=mpc.branch(:,[BR_RBR_X])/(Vbase^2/Sbase)"
-            | "mpc.branch(:,[BR_R,BR_X])=mpc.branch(:,[BR_R,BR_X])/(Vbase^2/Sbase)" => {
-                let zbase = self.var(line, "Vbase")?.powi(2) / self.var(line, "Sbase")?;
-                let cols = [self.column("BR_R")?, self.column("BR_X")?];
-                self.scale_columns(line, "branch", &cols, 1.0 / zbase)
-            }
-            "mpc.bus(:,[PDQD])=mpc.bus(:,[PDQD])/1e3"
-            | "mpc.bus(:,[PD,QD])=mpc.bus(:,[PD,QD])/1e3" => {
-                let cols = [self.column("PD")?, self.column("QD")?];
-                self.scale_columns(line, "bus", &cols, 1e-3)
+            [Tok::Id(m), ..] if m == "mpc" => {
+                let mut p = Parser::new(lhs, self);
+                let target = p.table_ref().map_err(fail)?;
+                if !p.at_end() {
+                    return Err(unrecognised());
+                }
+                if target.row.is_some() {
+                    return Err(fail(ExprError::Invalid(
+                        "only whole columns `mpc.TABLE(:, cols)` can be assigned".into(),
+                    )));
+                }
+                let v = eval(rhs)?;
+                let n_rows = self.matrices[&target.field].rows.len();
+                let fits = |got: usize, want: usize| got == want || got == 1;
+                if !(fits(v.rows, n_rows) && fits(v.cols, target.cols.len())) {
+                    return Err(fail(ExprError::Invalid(format!(
+                        "the right-hand side is {}×{}, the target is {}×{}",
+                        v.rows,
+                        v.cols,
+                        n_rows,
+                        target.cols.len()
+                    ))));
+                }
+                let m = &self.matrices[&target.field];
+                for r in 0..n_rows {
+                    for (k, &c) in target.cols.iter().enumerate() {
+                        let x = v.at(r, k);
+                        if !x.is_finite() {
+                            return Err(fail(ExprError::Invalid(format!(
+                                "it gives {x} in column {} of the row on line {}",
+                                c + 1,
+                                m.lines[r]
+                            ))));
+                        }
+                    }
+                }
+                let m = self.matrices.get_mut(&target.field).expect("checked above");
+                for (r, row) in m.rows.iter_mut().enumerate() {
+                    for (k, &c) in target.cols.iter().enumerate() {
+                        row[c] = v.at(r, k);
+                    }
+                }
+                Ok(())
             }
             _ => Err(unrecognised()),
         }
-    }
-
-    /// 0-based column of a MATPOWER column constant defined by an `idx_*` statement.
-    fn column(&self, name: &str) -> Result<usize, ParseError> {
-        self.vars
-            .get(name)
-            .map(|&c| c as usize - 1)
-            .ok_or_else(|| self.err(None, ParseErrorKind::Undefined(name.into())))
-    }
-
-    fn var(&self, line: usize, name: &str) -> Result<f64, ParseError> {
-        self.vars
-            .get(name)
-            .copied()
-            .ok_or_else(|| self.err(Some(line), ParseErrorKind::Undefined(name.into())))
-    }
-
-    fn matrix(&self, line: usize, field: &str) -> Result<&Matrix, ParseError> {
-        self.matrices
-            .get(field)
-            .filter(|m| !m.rows.is_empty())
-            .ok_or_else(|| {
-                self.err(
-                    Some(line),
-                    ParseErrorKind::Undefined(format!("mpc.{field}")),
-                )
-            })
-    }
-
-    fn scale_columns(
-        &mut self,
-        line: usize,
-        field: &str,
-        cols: &[usize],
-        factor: f64,
-    ) -> Result<(), ParseError> {
-        self.matrix(line, field)?;
-        let m = self.matrices.get_mut(field).expect("checked above");
-        for row in &mut m.rows {
-            for &c in cols {
-                row[c] *= factor;
-            }
-        }
-        Ok(())
     }
 
     /// Turns the raw matrices into a typed, cross-checked [`Case`].
@@ -468,7 +598,12 @@ impl Reader {
             .rows
             .iter()
             .zip(&bus_m.lines)
-            .map(|(r, &line)| self.bus_row(r, line))
+            .map(|(r, &line)| {
+                for (col, name) in [(2, "PD"), (3, "QD"), (4, "GS"), (5, "BS")] {
+                    self.check_power(line, "bus", col + 1, name, r[col], base_mva)?;
+                }
+                self.bus_row(r, line)
+            })
             .collect::<Result<Vec<_>, _>>()?;
         let mut first_line: HashMap<usize, usize> = HashMap::new();
         for b in &bus {
@@ -495,6 +630,9 @@ impl Reader {
         };
         let mut gen = Vec::with_capacity(gen_m.rows.len());
         for (r, &line) in gen_m.rows.iter().zip(&gen_m.lines) {
+            for (col, name) in [(1, "PG"), (2, "QG")] {
+                self.check_power(line, "gen", col + 1, name, r[col], base_mva)?;
+            }
             let g = self.gen_row(r, line)?;
             known("gen", g.bus, line)?;
             gen.push(g);
@@ -526,8 +664,31 @@ impl Reader {
     fn take(&mut self, field: &'static str) -> Result<Matrix, ParseError> {
         match self.matrices.remove(field) {
             Some(m) if !m.rows.is_empty() => Ok(m),
-            _ => Err(self.err(None, ParseErrorKind::Missing(field))),
+            Some(m) => Err(self.err(Some(m.open_line), ParseErrorKind::Empty(field))),
+            None => Err(self.err(None, ParseErrorKind::Missing(field))),
         }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn bad_because(
+        &self,
+        line: usize,
+        field: &str,
+        column: usize,
+        name: &'static str,
+        value: f64,
+        rule: &'static str,
+    ) -> ParseError {
+        self.err(
+            Some(line),
+            ParseErrorKind::BadValue {
+                field: field.into(),
+                column,
+                name,
+                value,
+                rule,
+            },
+        )
     }
 
     fn bad(
@@ -538,15 +699,31 @@ impl Reader {
         name: &'static str,
         value: f64,
     ) -> ParseError {
-        self.err(
-            Some(line),
-            ParseErrorKind::BadValue {
-                field: field.into(),
-                column,
-                name,
-                value,
-            },
-        )
+        self.bad_because(line, field, column, name, value, "must be a finite number")
+    }
+
+    /// Fails when a power column (MW or MVAr) exceeds [`MAX_POWER_PU`] × `baseMVA`.
+    #[allow(clippy::too_many_arguments)]
+    fn check_power(
+        &self,
+        line: usize,
+        field: &str,
+        column: usize,
+        name: &'static str,
+        value: f64,
+        base_mva: f64,
+    ) -> Result<(), ParseError> {
+        if value.abs() <= MAX_POWER_PU * base_mva {
+            return Ok(());
+        }
+        Err(self.bad_because(
+            line,
+            field,
+            column,
+            name,
+            value,
+            "out of range: loads, shunts and generation must stay within 1e4 × baseMVA (are the units MW/MVAr?)",
+        ))
     }
 
     /// A positive integer bus number from a 0-based column.
@@ -559,10 +736,17 @@ impl Reader {
         name: &'static str,
     ) -> Result<usize, ParseError> {
         let v = r[col];
-        if v >= 1.0 && v.fract() == 0.0 && v.is_finite() {
+        if (1.0..=MAX_BUS_NUMBER).contains(&v) && v.fract() == 0.0 {
             Ok(v as usize)
         } else {
-            Err(self.bad(line, field, col + 1, name, v))
+            Err(self.bad_because(
+                line,
+                field,
+                col + 1,
+                name,
+                v,
+                "a bus number must be a positive integer (at most 4294967295)",
+            ))
         }
     }
 
@@ -572,7 +756,16 @@ impl Reader {
             2.0 => BusType::Pv,
             3.0 => BusType::Ref,
             4.0 => BusType::Isolated,
-            v => return Err(self.bad(line, "bus", 2, "BUS_TYPE", v)),
+            v => {
+                return Err(self.bad_because(
+                    line,
+                    "bus",
+                    2,
+                    "BUS_TYPE",
+                    v,
+                    "must be 1 (PQ), 2 (PV), 3 (reference) or 4 (isolated)",
+                ))
+            }
         };
         for (col, name) in [
             (2, "PD"),
@@ -588,7 +781,17 @@ impl Reader {
             }
         }
         if r[7] <= 0.0 {
-            return Err(self.bad(line, "bus", 8, "VM", r[7]));
+            return Err(self.bad_because(line, "bus", 8, "VM", r[7], "must be positive (p.u.)"));
+        }
+        if r[9] <= 0.0 {
+            return Err(self.bad_because(
+                line,
+                "bus",
+                10,
+                "BASE_KV",
+                r[9],
+                "must be positive (the bus's base voltage, kV)",
+            ));
         }
         Ok(BusRow {
             number: self.bus_number(r, line, "bus", 0, "BUS_I")?,
@@ -613,7 +816,7 @@ impl Reader {
             }
         }
         if r[5] <= 0.0 {
-            return Err(self.bad(line, "gen", 6, "VG", r[5]));
+            return Err(self.bad_because(line, "gen", 6, "VG", r[5], "must be positive (p.u.)"));
         }
         Ok(GenRow {
             bus: self.bus_number(r, line, "gen", 0, "GEN_BUS")?,
@@ -641,11 +844,37 @@ impl Reader {
                 return Err(self.bad(line, "branch", col + 1, name, r[col]));
             }
         }
+        for (col, name) in [(2, "BR_R"), (3, "BR_X")] {
+            if r[col] < 0.0 {
+                return Err(self.bad_because(
+                    line,
+                    "branch",
+                    col + 1,
+                    name,
+                    r[col],
+                    "a series resistance or reactance must not be negative",
+                ));
+            }
+        }
         if r[2] == 0.0 && r[3] == 0.0 {
-            return Err(self.bad(line, "branch", 4, "BR_X", r[3]));
+            return Err(self.bad_because(
+                line,
+                "branch",
+                4,
+                "BR_X",
+                r[3],
+                "r and x are both zero (a branch needs an impedance)",
+            ));
         }
         if r[8] < 0.0 {
-            return Err(self.bad(line, "branch", 9, "TAP", r[8]));
+            return Err(self.bad_because(
+                line,
+                "branch",
+                9,
+                "TAP",
+                r[8],
+                "must be 0 (a line) or a positive ratio",
+            ));
         }
         Ok(BranchRow {
             from: self.bus_number(r, line, "branch", 0, "F_BUS")?,

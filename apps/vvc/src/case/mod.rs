@@ -6,12 +6,13 @@
 //! job of [`crate::network::Network`].
 
 mod embedded;
+mod expr;
 mod matpower;
 
 pub use embedded::{
     embedded_case_names, embedded_case_source, load_case, EmbeddedCase, LoadCaseError,
 };
-pub use matpower::{parse_matpower, ParseError, ParseErrorKind};
+pub use matpower::{parse_matpower, ParseError, ParseErrorKind, MAX_POWER_PU};
 
 /// MATPOWER bus type (`BUS_TYPE` column).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]

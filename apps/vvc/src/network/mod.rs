@@ -131,6 +131,30 @@ pub enum NetworkError {
         /// The buses around the loop.
         loop_buses: Vec<usize>,
     },
+    /// A generator or branch row names a bus the bus table does not have (a `Case` built
+    /// in code; the parser already refuses it).
+    #[error("{file}:{line}: {what} refers to bus {bus}, which the bus table does not define")]
+    UnknownBus {
+        /// Case source.
+        file: String,
+        /// Line of the row.
+        line: usize,
+        /// `generator` or `branch`.
+        what: &'static str,
+        /// MATPOWER number.
+        bus: usize,
+    },
+    /// A value that is not physically meaningful (a `Case` built in code; the parser
+    /// already refuses it in a file).
+    #[error("{file}:{line}: {what}")]
+    BadValue {
+        /// Case source.
+        file: String,
+        /// Line of the row.
+        line: usize,
+        /// What is wrong.
+        what: String,
+    },
     /// A branch connects a bus to itself.
     #[error("{file}:{line}: branch connects bus {bus} to itself")]
     SelfLoop {
@@ -172,11 +196,26 @@ impl Network {
             });
         }
         let base = case.base_mva;
+        if !(base.is_finite() && base > 0.0) {
+            return Err(NetworkError::BadValue {
+                file,
+                line: 0,
+                what: format!("baseMVA = {base} must be a positive number"),
+            });
+        }
+        let lookup = |what: &'static str, bus: usize, line: usize| {
+            index.get(&bus).copied().ok_or(NetworkError::UnknownBus {
+                file: case.source.clone(),
+                line,
+                what,
+                bus,
+            })
+        };
         let mut vm_setpoint_pu: Vec<f64> = case.bus.iter().map(|b| b.vm_pu).collect();
         let (mut gen_p_pu, mut gen_q_pu) = (vec![0.0; n], vec![0.0; n]);
         let mut has_gen = vec![false; n];
         for g in case.gen.iter().filter(|g| g.in_service) {
-            let i = index[&g.bus];
+            let i = lookup("generator", g.bus, g.line)?;
             gen_p_pu[i] += g.pg_mw / base;
             gen_q_pu[i] += g.qg_mvar / base;
             has_gen[i] = true;
@@ -201,9 +240,19 @@ impl Network {
                     bus: br.from,
                 });
             }
+            if !(br.r_pu >= 0.0 && br.x_pu >= 0.0 && br.r_pu + br.x_pu > 0.0) {
+                return Err(NetworkError::BadValue {
+                    file,
+                    line: br.line,
+                    what: format!(
+                        "branch {}-{} has r = {}, x = {} p.u.; both must be non-negative and not both zero",
+                        br.from, br.to, br.r_pu, br.x_pu
+                    ),
+                });
+            }
             branches.push(Branch {
-                from: index[&br.from],
-                to: index[&br.to],
+                from: lookup("branch", br.from, br.line)?,
+                to: lookup("branch", br.to, br.line)?,
                 r_pu: br.r_pu,
                 x_pu: br.x_pu,
                 b_pu: br.b_pu,

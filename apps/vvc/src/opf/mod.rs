@@ -48,9 +48,10 @@ use crate::pf::PfError;
 /// Everything that can stop an OPF or its evaluation.
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum OpfError {
-    /// The network is not radial (the error names the loop) or otherwise invalid.
-    #[error("the OPF needs a radial network: {0}")]
-    Network(#[from] NetworkError),
+    /// The network is not radial (the error names the loop) or otherwise invalid. The
+    /// network error is the whole message (not also a `source`, which would repeat it).
+    #[error("{0}")]
+    Network(NetworkError),
     /// A device or scenario does not fit the network (lengths, non-finite values, buses).
     #[error(transparent)]
     Device(#[from] DeviceError),
@@ -65,7 +66,7 @@ pub enum OpfError {
     Setup(String),
     /// clarabel ended with a status other than solved.
     #[error(
-        "clarabel ended with status {status} in the {stage} solve after {iterations} iterations"
+        "clarabel ended with status {status} in the {stage} solve after {iterations} iterations{hint}"
     )]
     Solver {
         /// clarabel's status, e.g. `MaxIterations`, `NumericalError`, `PrimalInfeasible`.
@@ -74,10 +75,25 @@ pub enum OpfError {
         stage: &'static str,
         /// Interior-point iterations made.
         iterations: u32,
+        /// For an infeasible problem: the scenario and, where the linearised DistFlow
+        /// voltages tell, the bus whose bound cannot be met (empty or starting `; `).
+        hint: String,
     },
     /// The AC power flow of an evaluation did not converge.
     #[error("AC power flow failed: {0}")]
-    PowerFlow(#[from] PfError),
+    PowerFlow(PfError),
+}
+
+impl From<NetworkError> for OpfError {
+    fn from(e: NetworkError) -> Self {
+        OpfError::Network(e)
+    }
+}
+
+impl From<PfError> for OpfError {
+    fn from(e: PfError) -> Self {
+        OpfError::PowerFlow(e)
+    }
 }
 
 /// How well the final SOCP solve went.

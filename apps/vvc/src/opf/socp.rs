@@ -187,6 +187,12 @@ impl DistFlowSocp {
                     net.bus_numbers[br.from], net.bus_numbers[br.to], br.line, br.ratio, br.shift_rad
                 )));
             }
+            if !(br.r_pu >= 0.0 && br.x_pu >= 0.0) {
+                return Err(OpfError::Unsupported(format!(
+                    "{}:{}: branch {}-{} has r = {}, x = {} p.u.; DistFlow needs r, x >= 0 (a negative r would make the fictitious loss negative and pass the exactness test)",
+                    net.source, br.line, net.bus_numbers[br.from], net.bus_numbers[br.to], br.r_pu, br.x_pu
+                )));
+            }
             shunt_b[br.from] += br.b_pu / 2.0;
             shunt_b[br.to] += br.b_pu / 2.0;
             branches.push(TreeBranch {

@@ -81,6 +81,7 @@ impl SocpSolver {
                     status: format!("{other:?}"),
                     stage,
                     iterations: sol.iterations,
+                    hint: String::new(),
                 })
             }
         };
@@ -89,6 +90,7 @@ impl SocpSolver {
                 status: "non-finite solution".into(),
                 stage,
                 iterations: sol.iterations,
+                hint: String::new(),
             });
         }
         Ok(SolveResult {
@@ -196,7 +198,23 @@ impl Opf {
         )?;
         let accept = self.config.solver.accept_almost_solved;
         self.relaxed.socp.set_injections(&self.p_fix, &self.q_fix);
-        let first = self.relaxed.solve("relaxed", accept)?;
+        let first = match self.relaxed.solve("relaxed", accept) {
+            Ok(first) => first,
+            Err(OpfError::Solver {
+                status,
+                stage,
+                iterations,
+                ..
+            }) if status.contains("Infeasible") => {
+                return Err(OpfError::Solver {
+                    hint: self.infeasibility_hint(scenario),
+                    status,
+                    stage,
+                    iterations,
+                })
+            }
+            Err(e) => return Err(e),
+        };
         let mut q = vec![0.0; self.devices.len()];
         self.relaxed.q_mvar(&mut q);
         let mut out = OpfSolution {
@@ -211,11 +229,100 @@ impl Opf {
             iterations: first.iterations,
             solve_ms: 0.0,
         };
-        if repair && first.summary.fictitious_loss_kw > self.config.exactness_tol_kw {
+        // |·|: with r ≥ 0 and the cone the fictitious loss is never below zero; a negative
+        // one means the solution is not a DistFlow point and must not pass as exact.
+        if repair && first.summary.fictitious_loss_kw.abs() > self.config.exactness_tol_kw {
             self.repair(scenario, &mut out)?;
         }
         out.solve_ms = started.elapsed().as_secs_f64() * 1e3;
         Ok(out)
+    }
+
+    /// Explains an infeasible relaxed SOCP from the scenario alone: the linearised
+    /// (lossless DistFlow) voltages with every device at `+q_max` (the most support) and
+    /// at `−q_max` (the least), against the band and against zero.
+    fn infeasibility_hint(&self, scenario: &Scenario) -> String {
+        let net = self.evaluator.network();
+        let n = net.n_bus();
+        let range = |v: &[f64]| {
+            v.iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+                    (a.min(x), b.max(x))
+                })
+        };
+        let (m_lo, m_hi) = range(&scenario.load_multiplier);
+        let der: f64 = scenario.der_p_mw.iter().sum();
+        let load_mw: f64 = (0..n)
+            .map(|i| net.load_p_pu[i] * scenario.load_multiplier[i] * net.base_mva)
+            .sum();
+        let mut hint = format!(
+            "; the scenario has load multipliers in [{m_lo}, {m_hi}] ({load_mw:.3} MW of load) and {der:.3} MW of IB-ER output"
+        );
+        let w0 = net.vm_setpoint_pu[net.slack].powi(2);
+        let linear_w = |sign: f64| {
+            let (mut pl, mut ql): (Vec<f64>, Vec<f64>) = (
+                self.p_fix.iter().map(|p| -p).collect(),
+                self.q_fix.iter().map(|q| -q).collect(),
+            );
+            for (d, &i) in self
+                .devices
+                .devices()
+                .iter()
+                .zip(self.devices.bus_indices())
+            {
+                ql[i] -= sign * d.q_max_mvar / net.base_mva;
+            }
+            for &j in self.tree.order.iter().rev() {
+                if let Some(i) = self.tree.parent[j] {
+                    pl[i] += pl[j];
+                    ql[i] += ql[j];
+                }
+            }
+            let mut w = vec![w0; n];
+            for &j in self.tree.order.iter().skip(1) {
+                if let (Some(i), Some(k)) = (self.tree.parent[j], self.tree.parent_branch[j]) {
+                    let br = &net.branches[k];
+                    w[j] = w[i] - 2.0 * (br.r_pu * pl[j] + br.x_pu * ql[j]);
+                }
+            }
+            w
+        };
+        let extreme = |w: &[f64], low: bool| {
+            let mut best = 0;
+            for i in 0..n {
+                if (low && w[i] < w[best]) || (!low && w[i] > w[best]) {
+                    best = i;
+                }
+            }
+            (best, w[best])
+        };
+        let hard = self.config.band == super::BandMode::Hard;
+        let (lo_bus, lo_w) = extreme(&linear_w(1.0), true);
+        let (hi_bus, hi_w) = extreme(&linear_w(-1.0), false);
+        let v = |w: f64| w.max(0.0).sqrt();
+        if lo_w <= 0.0 {
+            hint += &format!(
+                "; even with every device at +q_max the linearised voltage at bus {} collapses (V² = {lo_w:.3}): the loads are beyond what the feeder can carry (check the load multipliers and the case's units)",
+                net.bus_numbers[lo_bus]
+            );
+        } else if hard && v(lo_w) < self.config.v_min {
+            hint += &format!(
+                "; bus {} stays near {:.4} p.u. < v_min = {} even with every device at +q_max (linearised estimate): the hard band cannot be met there; use the soft band or more reactive support near that bus",
+                net.bus_numbers[lo_bus],
+                v(lo_w),
+                self.config.v_min
+            );
+        } else if hard && v(hi_w) > self.config.v_max {
+            hint += &format!(
+                "; bus {} stays near {:.4} p.u. > v_max = {} even with every device at -q_max (linearised estimate): the hard band cannot be met there; use the soft band or lower the IB-ER output",
+                net.bus_numbers[hi_bus],
+                v(hi_w),
+                self.config.v_max
+            );
+        } else {
+            hint += "; the linearised voltages do not single out a bus (check the device ratings and the band)";
+        }
+        hint
     }
 
     fn repair_solver(&mut self) -> Result<&mut SocpSolver, OpfError> {

@@ -33,17 +33,28 @@ impl Default for PfOptions {
     }
 }
 
+/// Largest accepted convergence tolerance, p.u.: above it the flat start already
+/// "converges" (a feeder's initial mismatch is of this order) and the result means nothing.
+pub const MAX_TOLERANCE_PU: f64 = 1e-3;
+
+/// Largest accepted Newton iteration limit (a converging Newton needs fewer than 10).
+pub const MAX_ITERATIONS: usize = 1000;
+
 impl PfOptions {
-    /// Checks the settings.
+    /// Checks the settings: `0 < tolerance_pu ≤ MAX_TOLERANCE_PU`,
+    /// `1 ≤ max_iterations ≤ MAX_ITERATIONS`.
     pub fn validate(&self) -> Result<(), PfError> {
-        if !(self.tolerance_pu > 0.0 && self.tolerance_pu.is_finite()) {
+        if !(self.tolerance_pu > 0.0 && self.tolerance_pu <= MAX_TOLERANCE_PU) {
             return Err(PfError::Input(format!(
-                "tolerance_pu must be a positive number, got {}",
+                "tolerance_pu must be in (0, {MAX_TOLERANCE_PU}] p.u., got {:?}",
                 self.tolerance_pu
             )));
         }
-        if self.max_iterations == 0 {
-            return Err(PfError::Input("max_iterations must be at least 1".into()));
+        if !(1..=MAX_ITERATIONS).contains(&self.max_iterations) {
+            return Err(PfError::Input(format!(
+                "max_iterations must be in 1..={MAX_ITERATIONS}, got {}",
+                self.max_iterations
+            )));
         }
         Ok(())
     }

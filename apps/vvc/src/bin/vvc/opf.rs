@@ -1,10 +1,10 @@
 //! `vvc opf`: the model-based base policy (MBO or AMBO) for one scenario, evaluated by the
 //! AC power flow on the accurate network.
 
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use serde::Serialize;
 use vvc::case::load_case;
-use vvc::device::{DeviceSet, Scenario};
+use vvc::device::{load_devices, paper_default_devices, Device, DeviceSet, Scenario};
 use vvc::network::Network;
 use vvc::opf::{ModelBasedPolicy, OpfConfig, PolicyModel, SolutionPath};
 
@@ -26,9 +26,15 @@ pub struct Args {
     /// Optimise on the accurate network (MBO) or the approximate one (AMBO).
     #[arg(long, value_enum, default_value = "accurate")]
     model: Model,
-    /// AMBO's factor on branch r and x [default: 1.5 for case33bw/case69, 1.3 for case118zh].
+    /// AMBO's factor on branch r and x [default: 1.5 for case33bw/case69, 1.3 for
+    /// case118zh]; only with --model approximate.
     #[arg(long)]
     rx_scale: Option<f64>,
+    /// TOML ([[devices]] tables) or JSON (a list) file of devices, each with kind
+    /// ("IbEr" or "Svg"), bus_number, q_max_mvar and p_max_mw; required for any case but
+    /// the embedded ones, whose default is the paper's placement.
+    #[arg(long)]
+    devices: Option<String>,
     /// JSON file {"load_multiplier": [one per bus], "der_p_mw": [one per IB-ER]};
     /// without it, nominal loads and zero IB-ER output.
     #[arg(long)]
@@ -64,24 +70,61 @@ struct Report {
     solve_ms: f64,
 }
 
+/// The devices used without `--devices`: the paper's placement, for an embedded case only.
+///
+/// This is the single place that decides which cases have default devices. For now a case
+/// counts as embedded when it was loaded by its embedded name (its source is
+/// `<embedded>/NAME.m`); any file, even a copy of an embedded case, needs `--devices`.
+fn default_devices(net: &Network) -> Result<Vec<Device>> {
+    let embedded = net.source == format!("<embedded>/{}.m", net.name);
+    match paper_default_devices(&net.name).filter(|_| embedded) {
+        Some(devices) => Ok(devices),
+        None => bail!(
+            "{}: no default device placement for this case (the paper's placements are only \
+             for the embedded case33bw, case69 and case118zh); give the devices with \
+             --devices FILE, a TOML file of [[devices]] tables or a JSON list, each device \
+             with kind (\"IbEr\" or \"Svg\"), bus_number, q_max_mvar and p_max_mw",
+            net.source
+        ),
+    }
+}
+
 /// Runs the command.
 pub fn run(args: &Args) -> Result<()> {
+    if args.model == Model::Accurate && args.rx_scale.is_some() {
+        bail!(
+            "--rx-scale applies only to the approximate model (AMBO); \
+             use --model approximate or drop --rx-scale"
+        );
+    }
     let case = load_case(&args.case)?;
     let net = Network::from_case(&case)?;
-    let devices = DeviceSet::paper_default(&net)
-        .with_context(|| format!("no device placement known for case {}", net.name))??;
+    let device_list = match &args.devices {
+        Some(path) => load_devices(std::path::Path::new(path))?,
+        None => default_devices(&net)?,
+    };
+    let devices =
+        DeviceSet::for_network(&net, &device_list).with_context(|| match &args.devices {
+            Some(path) => format!("{path}: the devices do not fit case {}", net.source),
+            None => format!("the default devices do not fit case {}", net.source),
+        })?;
     let scenario = match &args.scenario {
         Some(path) => {
             let text = std::fs::read_to_string(path)
                 .with_context(|| format!("cannot read scenario file {path}"))?;
-            let sc: Scenario = serde_json::from_str(&text)
-                .with_context(|| format!("{path}: not a scenario JSON object"))?;
+            let sc: Scenario = serde_json::from_str(&text).with_context(|| {
+                format!("{path}: not a scenario JSON object {{\"load_multiplier\": [...], \"der_p_mw\": [...]}}")
+            })?;
             sc.validate(&net, &devices)
                 .with_context(|| format!("{path}: invalid scenario"))?;
             sc
         }
         None => Scenario::nominal(&net, &devices),
     };
+    let scenario_name = args
+        .scenario
+        .clone()
+        .unwrap_or_else(|| "the nominal scenario".into());
     let config = OpfConfig {
         rx_scale: args.rx_scale,
         ..OpfConfig::default()
@@ -94,8 +137,11 @@ pub fn run(args: &Args) -> Result<()> {
             (PolicyModel::Approximate { rx_scale: f }, f)
         }
     };
-    let mut policy = ModelBasedPolicy::new(&net, &devices, model, &config)?;
-    let out = policy.act_and_evaluate(&scenario)?;
+    let mut policy = ModelBasedPolicy::new(&net, &devices, model, &config)
+        .with_context(|| format!("cannot set up the OPF of {}", net.source))?;
+    let out = policy
+        .act_and_evaluate(&scenario)
+        .with_context(|| format!("OPF of {} failed for {scenario_name}", net.source))?;
     let (sol, ac) = (out.solution, out.ac);
     let report = Report {
         case: net.name.clone(),

@@ -2,7 +2,7 @@
 
 use std::time::Instant;
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use serde::Serialize;
 use vvc::case::load_case;
 use vvc::network::Network;
@@ -54,10 +54,21 @@ pub fn run(args: &Args) -> Result<()> {
         tolerance_pu: args.tolerance,
         max_iterations: args.max_iterations,
     };
-    opts.validate()?;
+    opts.validate()
+        .context("invalid --tolerance or --max-iterations")?;
     let mut pf = PowerFlow::new(&net)?;
     let started = Instant::now();
-    let sol = pf.solve_cold(&Injections::nominal(&net), &opts)?;
+    let sol = pf
+        .solve_cold(&Injections::nominal(&net), &opts)
+        .with_context(|| {
+            let load_mw: f64 = net.load_p_pu.iter().sum::<f64>() * net.base_mva;
+            format!(
+                "{}: no power flow at nominal loads ({load_mw:.4} MW of load on a {} MVA base); \
+                 the loads may be out of range for this network (are they in MW and the \
+                 impedances in p.u.?)",
+                net.source, net.base_mva
+            )
+        })?;
     let solve_us = started.elapsed().as_secs_f64() * 1e6;
     let (vmin, imin) = sol.vmin();
     let (vmax, imax) = sol.vmax();
