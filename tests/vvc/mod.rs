@@ -1,5 +1,6 @@
 //! The VVC application: profiles, scenarios, the environment and the experiments.
 
+mod bad_input;
 mod env;
 mod profile;
 mod runner;

@@ -375,6 +375,8 @@ impl<'a, E: Env> Parser<'a, E> {
                 match self.env.var(name) {
                     Some(v) => Ok(Val::scalar(v)),
                     None if name == "pi" => Ok(Val::scalar(std::f64::consts::PI)),
+                    None if name == "Inf" || name == "inf" => Ok(Val::scalar(f64::INFINITY)),
+                    None if name == "NaN" || name == "nan" => Ok(Val::scalar(f64::NAN)),
                     None => Err(ExprError::Undefined(name.clone())),
                 }
             }
