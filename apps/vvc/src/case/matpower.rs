@@ -722,7 +722,7 @@ impl Reader {
             column,
             name,
             value,
-            "out of range: loads, shunts and generation must stay within 1e4 × baseMVA (are the units MW/MVAr?)",
+            "out of range (MW or MVAr, after the file's own unit statements): loads, shunts and generation must stay within 1e4 × baseMVA",
         ))
     }
 

@@ -28,7 +28,7 @@ pub struct Args {
     model: Model,
     /// AMBO's factor on branch r and x [default: 1.5 for case33bw/case69, 1.3 for
     /// case118zh]; only with --model approximate.
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     rx_scale: Option<f64>,
     /// TOML ([[devices]] tables) or JSON (a list) file of devices, each with kind
     /// ("IbEr" or "Svg"), bus_number, q_max_mvar and p_max_mw; required for any case but
@@ -70,14 +70,19 @@ struct Report {
     solve_ms: f64,
 }
 
+/// Whether `net` is one of the embedded cases, whose paper defaults (devices, AMBO's
+/// r/x factor) apply. For now: loaded by its embedded name (source `<embedded>/NAME.m`).
+fn is_embedded(net: &Network) -> bool {
+    net.source == format!("<embedded>/{}.m", net.name)
+}
+
 /// The devices used without `--devices`: the paper's placement, for an embedded case only.
 ///
 /// This is the single place that decides which cases have default devices. For now a case
 /// counts as embedded when it was loaded by its embedded name (its source is
 /// `<embedded>/NAME.m`); any file, even a copy of an embedded case, needs `--devices`.
 fn default_devices(net: &Network) -> Result<Vec<Device>> {
-    let embedded = net.source == format!("<embedded>/{}.m", net.name);
-    match paper_default_devices(&net.name).filter(|_| embedded) {
+    match paper_default_devices(&net.name).filter(|_| is_embedded(net)) {
         Some(devices) => Ok(devices),
         None => bail!(
             "{}: no default device placement for this case (the paper's placements are only \
@@ -133,6 +138,13 @@ pub fn run(args: &Args) -> Result<()> {
     let (model, rx_scale) = match args.model {
         Model::Accurate => (PolicyModel::Accurate, 1.0),
         Model::Approximate => {
+            if config.rx_scale.is_none() && !is_embedded(&net) {
+                bail!(
+                    "{}: no default rx_scale for this case (the paper's 1.5 and 1.3 are for the \
+                     embedded cases); give one with --rx-scale",
+                    net.source
+                );
+            }
             let f = config.rx_scale_for(&net.name)?;
             (PolicyModel::Approximate { rx_scale: f }, f)
         }

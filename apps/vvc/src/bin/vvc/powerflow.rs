@@ -15,7 +15,7 @@ pub struct Args {
     #[arg(long, default_value = "case33bw")]
     case: String,
     /// Convergence tolerance on the mismatch infinity norm, p.u.
-    #[arg(long, default_value_t = PfOptions::default().tolerance_pu)]
+    #[arg(long, default_value_t = PfOptions::default().tolerance_pu, allow_hyphen_values = true)]
     tolerance: f64,
     /// Maximum Newton iterations.
     #[arg(long, default_value_t = PfOptions::default().max_iterations)]
