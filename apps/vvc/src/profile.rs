@@ -132,6 +132,12 @@ impl Profile {
         };
         for (k, record) in reader.records().enumerate() {
             let line = k + 2;
+            if k >= MAX_DAYS * STEPS_PER_DAY {
+                return Err(row_err(
+                    line,
+                    format!("more than {MAX_DAYS} days of {STEPS_PER_DAY} steps"),
+                ));
+            }
             let record = record.map_err(|e| row_err(line, e.to_string()))?;
             let field = |col: usize, name: &str| -> Result<f64, ProfileError> {
                 let text = record.get(col).unwrap_or("");
@@ -172,12 +178,6 @@ impl Profile {
             profile.gen.push(gen);
         }
         let rows = profile.load.len();
-        if rows > MAX_DAYS * STEPS_PER_DAY {
-            return Err(row_err(
-                rows + 1,
-                format!("more than {MAX_DAYS} days of {STEPS_PER_DAY} steps"),
-            ));
-        }
         if rows == 0 || rows % STEPS_PER_DAY != 0 {
             return Err(ProfileError::PartialDay {
                 file: file.to_string(),
