@@ -180,6 +180,7 @@ fn shards_partition_the_grid_and_model_based_units_come_first() {
         days: None,
         sweep: true,
         profile: None,
+        devices: None,
     };
     let all = units(&spec);
     // Per case and seed: MBO, AMBO, DRL and a BRDRL (with its RDRL) for each of ten λ.

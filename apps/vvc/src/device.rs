@@ -339,10 +339,13 @@ impl DeviceSet {
         })
     }
 
-    /// The paper's devices for an embedded case ([`paper_default_devices`]), validated;
-    /// `None` when the case has no paper placement.
+    /// The paper's devices for a network that is one of the embedded feeders
+    /// ([`Network::embedded_match`], by content, not by name), validated; `None` for any
+    /// other network.
     pub fn paper_default(net: &Network) -> Option<Result<DeviceSet, DeviceError>> {
-        paper_default_devices(&net.name).map(|d| DeviceSet::for_network(net, &d))
+        net.embedded_match()
+            .and_then(paper_default_devices)
+            .map(|d| DeviceSet::for_network(net, &d))
     }
 
     /// The devices in order.

@@ -183,7 +183,20 @@ fn opf_flags_that_do_nothing_are_errors() {
 
 #[test]
 fn opf_needs_devices_for_a_case_file() {
-    let case = temp("copy.m", CASE33);
+    // A copy of an embedded feeder is that feeder (same numbers): the defaults apply.
+    let copy = temp("copy.m", CASE33);
+    let from_copy = accepted(&["opf", "--case", &copy, "--json"]);
+    let from_name = accepted(&["opf", "--json"]);
+    let (c, n): (serde_json::Value, serde_json::Value) = (
+        serde_json::from_str(&from_copy).unwrap(),
+        serde_json::from_str(&from_name).unwrap(),
+    );
+    assert_eq!(c["q_mvar"], n["q_mvar"]);
+    // One load 1 % higher: no longer an embedded feeder, so no default devices.
+    let case = temp(
+        "edited.m",
+        &format!("{CASE33}\nmpc.bus(:, 3) = mpc.bus(:, 3) * 1.01;\n"),
+    );
     let e = refused(&["opf", "--case", &case]);
     assert!(e.contains("--devices") && e.contains(&case), "{e}");
     let devices = temp("devices.json", DEVICES_JSON);

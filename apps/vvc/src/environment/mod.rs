@@ -140,9 +140,10 @@ impl VvcEnv {
         cfg: &EnvConfig,
         seed: u64,
     ) -> Result<VvcEnv, EnvError> {
-        let scenario_cfg = cfg
-            .scenario
-            .unwrap_or_else(|| ScenarioConfig::paper(&net.name));
+        let scenario_cfg = cfg.scenario.unwrap_or_else(|| {
+            net.embedded_match()
+                .map_or_else(ScenarioConfig::default, ScenarioConfig::paper)
+        });
         scenario_cfg.validate().map_err(EnvError::Config)?;
         if cfg.days == 0 || cfg.first_day + cfg.days > profile.n_days() {
             return Err(EnvError::Config(format!(

@@ -13,6 +13,7 @@ use std::sync::Mutex;
 use super::config::{Method, RunConfig};
 use super::preset::Preset;
 use super::run::{run, RunContext, RunError, RunSummary};
+use crate::device::Device;
 use crate::profile::STEPS_PER_DAY;
 
 /// What to run.
@@ -30,6 +31,8 @@ pub struct GridSpec {
     pub sweep: bool,
     /// A profile CSV instead of the embedded one.
     pub profile: Option<String>,
+    /// Device placements for every case (`None`: the paper's, for embedded feeders only).
+    pub devices: Option<Vec<Device>>,
 }
 
 /// One unit of work: runs executed in order by one worker.
@@ -60,6 +63,7 @@ pub fn sweep_lambdas() -> Vec<f64> {
 pub fn units(spec: &GridSpec) -> Vec<Unit> {
     let cfg = |case: &str, m: Method, seed: u64| RunConfig {
         profile: spec.profile.clone(),
+        devices: spec.devices.clone(),
         ..spec.preset.run_config(case, m, seed, spec.days)
     };
     let lambdas = if spec.sweep {

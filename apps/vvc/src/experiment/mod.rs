@@ -14,6 +14,6 @@ pub mod run;
 pub use config::{Method, RunConfig};
 pub use grid::{execute, parse_shard, shard, units, GridSpec, Unit};
 pub use preset::Preset;
-pub use provenance::{embedded_match, Provenance};
+pub use provenance::Provenance;
 pub use report::{write_report, ReportFiles};
 pub use run::{run, RunContext, RunError, RunSummary, CHECKPOINT_FILE};

@@ -11,7 +11,6 @@
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
-use crate::case::{embedded_case_names, load_case};
 use crate::device::Device;
 use crate::network::Network;
 use crate::profile::Profile;
@@ -33,15 +32,9 @@ pub fn hash_json<T: Serialize + ?Sized>(value: &T) -> String {
     sha256_hex(&serde_json::to_vec(value).unwrap_or_default())
 }
 
-/// Hash of the network's numbers: every per-unit table, index and setting, not its name
-/// or the file it came from.
+/// Hash of the network's numbers ([`Network::content_hash`]).
 pub fn hash_network(net: &Network) -> String {
-    let mut v = serde_json::to_value(net).unwrap_or_default();
-    if let Some(m) = v.as_object_mut() {
-        m.remove("name");
-        m.remove("source");
-    }
-    hash_json(&v)
+    net.content_hash()
 }
 
 /// Hash of the profile's load and generation levels (exact bits).
@@ -54,19 +47,6 @@ pub fn hash_profile(profile: &Profile) -> String {
         }
     }
     h.finalize().iter().map(|b| format!("{b:02x}")).collect()
-}
-
-/// The embedded feeder whose numbers `net` has exactly (whatever its file or `function`
-/// line calls it): the paper's defaults (devices, IB-ER scale, AMBO's `rx_scale`) apply
-/// to it and to nothing else.
-pub fn embedded_match(net: &Network) -> Option<&'static str> {
-    let mine = hash_network(net);
-    embedded_case_names().find(|name| {
-        load_case(name)
-            .ok()
-            .and_then(|case| Network::from_case(&case).ok())
-            .is_some_and(|embedded| hash_network(&embedded) == mine)
-    })
 }
 
 /// What produced a result: recorded in `config.toml` and `summary.json`.

@@ -25,7 +25,7 @@ use super::cache::{cached_table, CacheError, TableSpec};
 use super::config::{Method, RunConfig};
 use super::io::{write_atomic, write_csv, write_json, FileLock, IoError};
 use super::plot::{line_chart, Chart, Series};
-use super::provenance::{embedded_match, Provenance};
+use super::provenance::Provenance;
 use crate::case::load_case;
 use crate::device::{paper_default_devices, DeviceSet};
 use crate::environment::{reward_total, ActionTable, ModelBase, VvcEnv};
@@ -298,7 +298,7 @@ fn resumable(dir: &Path, provenance: &Provenance) -> Option<Checkpoint> {
 fn load_setup(cfg: &RunConfig) -> Result<Setup, String> {
     let case = load_case(&cfg.case).map_err(|e| e.to_string())?;
     let net = Network::from_case(&case).map_err(|e| e.to_string())?;
-    let paper = embedded_match(&net);
+    let paper = net.embedded_match();
     let specs = match (&cfg.devices, paper) {
         (Some(d), _) => d.clone(),
         (None, Some(name)) => paper_default_devices(name)

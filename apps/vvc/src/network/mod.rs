@@ -8,6 +8,9 @@
 mod topology;
 
 use std::collections::HashMap;
+use std::sync::OnceLock;
+
+use sha2::{Digest, Sha256};
 
 use thiserror::Error;
 
@@ -168,6 +171,39 @@ pub enum NetworkError {
 }
 
 impl Network {
+    /// SHA-256 (hex) of the network's numbers: every per-unit table, bus index and
+    /// setting in its serde form, without the case name and source file. Two networks
+    /// with the same hash are the same network, whatever their files are called.
+    pub fn content_hash(&self) -> String {
+        let mut v = serde_json::to_value(self).unwrap_or_default();
+        if let Some(m) = v.as_object_mut() {
+            m.remove("name");
+            m.remove("source");
+        }
+        let digest = Sha256::digest(serde_json::to_vec(&v).unwrap_or_default());
+        digest.iter().map(|b| format!("{b:02x}")).collect()
+    }
+
+    /// The embedded feeder this network is, number for number (whatever its file or
+    /// `function` line calls it): the paper's defaults (device placement, IB-ER scale,
+    /// AMBO's r/x factor) apply to it and to nothing else.
+    pub fn embedded_match(&self) -> Option<&'static str> {
+        static EMBEDDED: OnceLock<Vec<(&'static str, String)>> = OnceLock::new();
+        let embedded = EMBEDDED.get_or_init(|| {
+            crate::case::embedded_case_names()
+                .filter_map(|name| {
+                    let case = crate::case::load_case(name).ok()?;
+                    Some((name, Network::from_case(&case).ok()?.content_hash()))
+                })
+                .collect()
+        });
+        let mine = self.content_hash();
+        embedded
+            .iter()
+            .find(|(_, hash)| *hash == mine)
+            .map(|(name, _)| *name)
+    }
+
     /// Builds and validates a network from a parsed case: per unit, dense indices, one
     /// slack, every bus connected to the slack by in-service branches.
     pub fn from_case(case: &Case) -> Result<Self, NetworkError> {

@@ -1,5 +1,6 @@
 //! Settings of the OPF and its base policies, with the paper's defaults.
 
+use crate::network::Network;
 use serde::{Deserialize, Serialize};
 
 use super::OpfError;
@@ -160,13 +161,15 @@ impl OpfConfig {
         Ok(())
     }
 
-    /// The AMBO impedance factor for a case: `rx_scale` if set, else [`paper_rx_scale`].
-    pub fn rx_scale_for(&self, case_name: &str) -> Result<f64, OpfError> {
+    /// The AMBO impedance factor for `net`: `rx_scale` if set, else [`paper_rx_scale`] of
+    /// the embedded feeder `net` is ([`Network::embedded_match`], by content).
+    pub fn rx_scale_for(&self, net: &Network) -> Result<f64, OpfError> {
         self.rx_scale
-            .or_else(|| paper_rx_scale(case_name))
+            .or_else(|| net.embedded_match().and_then(paper_rx_scale))
             .ok_or_else(|| {
                 OpfError::Config(format!(
-                    "no default rx_scale for case {case_name}; set rx_scale"
+                    "{}: no default rx_scale (the paper's 1.5 and 1.3 are for the embedded feeders); set rx_scale",
+                    net.source
                 ))
             })
     }

@@ -74,14 +74,14 @@ impl ModelBasedPolicy {
         ModelBasedPolicy::new(net, devices, PolicyModel::Accurate, config)
     }
 
-    /// AMBO: the OPF on the network with r and x scaled by `config.rx_scale_for(net.name)`
+    /// AMBO: the OPF on the network with r and x scaled by `config.rx_scale_for(net)`
     /// (1.5 for the 33- and 69-bus feeders, 1.3 for the 118-bus one by default).
     pub fn ambo(
         net: &Network,
         devices: &DeviceSet,
         config: &OpfConfig,
     ) -> Result<ModelBasedPolicy, OpfError> {
-        let rx_scale = config.rx_scale_for(&net.name)?;
+        let rx_scale = config.rx_scale_for(net)?;
         ModelBasedPolicy::new(net, devices, PolicyModel::Approximate { rx_scale }, config)
     }
 

@@ -70,23 +70,14 @@ struct Report {
     solve_ms: f64,
 }
 
-/// Whether `net` is one of the embedded cases, whose paper defaults (devices, AMBO's
-/// r/x factor) apply. For now: loaded by its embedded name (source `<embedded>/NAME.m`).
-fn is_embedded(net: &Network) -> bool {
-    net.source == format!("<embedded>/{}.m", net.name)
-}
-
-/// The devices used without `--devices`: the paper's placement, for an embedded case only.
-///
-/// This is the single place that decides which cases have default devices. For now a case
-/// counts as embedded when it was loaded by its embedded name (its source is
-/// `<embedded>/NAME.m`); any file, even a copy of an embedded case, needs `--devices`.
+/// The devices used without `--devices`: the paper's placement, only for a network that
+/// is one of the embedded feeders number for number ([`Network::embedded_match`]).
 fn default_devices(net: &Network) -> Result<Vec<Device>> {
-    match paper_default_devices(&net.name).filter(|_| is_embedded(net)) {
+    match net.embedded_match().and_then(paper_default_devices) {
         Some(devices) => Ok(devices),
         None => bail!(
             "{}: no default device placement for this case (the paper's placements are only \
-             for the embedded case33bw, case69 and case118zh); give the devices with \
+             for the embedded case33bw, case69 and case118zh, by content); give the devices with \
              --devices FILE, a TOML file of [[devices]] tables or a JSON list, each device \
              with kind (\"IbEr\" or \"Svg\"), bus_number, q_max_mvar and p_max_mw",
             net.source
@@ -138,14 +129,9 @@ pub fn run(args: &Args) -> Result<()> {
     let (model, rx_scale) = match args.model {
         Model::Accurate => (PolicyModel::Accurate, 1.0),
         Model::Approximate => {
-            if config.rx_scale.is_none() && !is_embedded(&net) {
-                bail!(
-                    "{}: no default rx_scale for this case (the paper's 1.5 and 1.3 are for the \
-                     embedded cases); give one with --rx-scale",
-                    net.source
-                );
-            }
-            let f = config.rx_scale_for(&net.name)?;
+            let f = config
+                .rx_scale_for(&net)
+                .context("give the approximate model's factor with --rx-scale")?;
             (PolicyModel::Approximate { rx_scale: f }, f)
         }
     };

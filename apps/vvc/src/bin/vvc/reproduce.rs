@@ -5,11 +5,12 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{bail, Result};
+use vvc::device::load_devices;
 use vvc::experiment::{
     execute, parse_shard, shard, units, write_report, GridSpec, Preset, RunContext,
 };
 
-use crate::progress::steps_bar;
+use crate::progress::Progress;
 
 /// Arguments of `vvc reproduce`.
 #[derive(clap::Args)]
@@ -43,6 +44,10 @@ pub struct Args {
     /// embedded 401-day profile.
     #[arg(long)]
     profile: Option<String>,
+    /// Device placements (TOML `[[devices]]` tables or a JSON list); required for any
+    /// case that is not one of the embedded feeders.
+    #[arg(long)]
+    devices: Option<PathBuf>,
     /// Output directory; any number of processes (shards, cluster jobs) may share it.
     #[arg(long, default_value = "runs")]
     out: PathBuf,
@@ -65,6 +70,10 @@ pub fn run_cmd(args: &Args) -> Result<()> {
         days: args.days,
         sweep: args.sweep.unwrap_or(args.preset == Preset::Paper),
         profile: args.profile.clone(),
+        devices: match &args.devices {
+            Some(path) => Some(load_devices(path)?),
+            None => None,
+        },
     };
     let mut todo = units(&spec);
     if !args.methods.is_empty() {
@@ -102,7 +111,7 @@ pub fn run_cmd(args: &Args) -> Result<()> {
         args.jobs,
         args.out.display()
     );
-    let bar = steps_bar(total, "reproduce");
+    let bar = Progress::new(total, "reproduce");
     let started = Instant::now();
     let (summaries, errors) = execute(
         &todo,
@@ -113,7 +122,7 @@ pub fn run_cmd(args: &Args) -> Result<()> {
             checkpoint_every_s: args.checkpoint_every,
         },
     );
-    bar.finish_and_clear();
+    bar.finish();
     eprintln!(
         "{} of {} units finished in {:.1} s",
         summaries.len(),

@@ -3,9 +3,10 @@
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
+use vvc::device::load_devices;
 use vvc::experiment::{run, Method, Preset, RunConfig, RunContext};
 
-use crate::progress::steps_bar;
+use crate::progress::Progress;
 
 /// Arguments of `vvc train`.
 #[derive(clap::Args)]
@@ -39,6 +40,10 @@ pub struct Args {
     /// embedded 401-day profile.
     #[arg(long)]
     profile: Option<String>,
+    /// Device placements (TOML `[[devices]]` tables or a JSON list); required for any
+    /// case that is not one of the embedded feeders.
+    #[arg(long)]
+    devices: Option<PathBuf>,
     /// Output directory.
     #[arg(long, default_value = "runs")]
     out: PathBuf,
@@ -67,6 +72,10 @@ pub fn run_cmd(args: &Args) -> Result<()> {
             .map_err(anyhow::Error::msg)?;
             RunConfig {
                 profile: args.profile.clone(),
+                devices: match &args.devices {
+                    Some(path) => Some(load_devices(path)?),
+                    None => None,
+                },
                 ..args.preset.unwrap_or(Preset::Paper).run_config(
                     args.case.as_deref().unwrap_or("case33bw"),
                     method,
@@ -79,7 +88,7 @@ pub fn run_cmd(args: &Args) -> Result<()> {
     cfg.validate().map_err(anyhow::Error::msg)?;
     check_checkpoint_every(args.checkpoint_every)?;
     let total = cfg.env.days as u64 * 96 * if cfg.first_stage().is_some() { 2 } else { 1 };
-    let bar = steps_bar(total, &cfg.name());
+    let bar = Progress::new(total, &cfg.name());
     let summary = run(
         &cfg,
         &RunContext {
@@ -88,7 +97,7 @@ pub fn run_cmd(args: &Args) -> Result<()> {
             checkpoint_every_s: args.checkpoint_every,
         },
     )?;
-    bar.finish_and_clear();
+    bar.finish();
     println!(
         "{}: {} steps in {:.1} s ({:.1} steps/s)\nfinal {} days: reward {:.4}/day, loss {:.2} kW, violation {:.5}/day\nresults in {}",
         summary.name,
@@ -116,6 +125,7 @@ fn refuse_with_config(args: &Args) -> Result<()> {
         ("--seed", args.seed.is_some()),
         ("--preset", args.preset.is_some()),
         ("--profile", args.profile.is_some()),
+        ("--devices", args.devices.is_some()),
     ]
     .into_iter()
     .filter_map(|(flag, set)| set.then_some(flag))
