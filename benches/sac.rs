@@ -1,12 +1,13 @@
 //! SAC update benches (owned by the framework work): one full update at the paper's
-//! 33-bus sizes, beside faer's f32 matmul rate on a 128×512×512 product.
+//! 33-bus sizes (one and two matmul threads), beside faer's f32 matmul rate on a
+//! 128×512×512 product, and one whole learning step of a paper-preset run.
 
 use criterion::{criterion_group, Criterion, Throughput};
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, Par};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
-use rdrl::{Batch, Learner, RewardSpec, Sac, SacConfig};
+use rdrl::{Batch, Learner, ReplayBuffer, ResidualActor, RewardSpec, Sac, SacConfig, Transition};
 use std::time::Duration;
 
 const BATCH: usize = 128;
@@ -14,6 +15,8 @@ const OBS: usize = 103;
 const ACT: usize = 4;
 const HIDDEN: usize = 512;
 const CRITICS: usize = 2;
+/// Updates per learning step in the paper preset.
+const UPDATES_PER_STEP: usize = 4;
 
 /// Matmul FLOPs (2 per multiply-add) of one γ = 0 update with `CRITICS` critics:
 /// critic forward + weight gradients + activation gradients; actor forward + weight and
@@ -30,9 +33,11 @@ fn update_flops() -> u64 {
     (2 * b * (critic_step + actor_step)) as u64
 }
 
+fn spec() -> RewardSpec {
+    RewardSpec::new([("r_p", 1.0), ("r_v", 50.0)]).expect("spec")
+}
+
 fn sac_update(c: &mut Criterion) {
-    let spec = RewardSpec::new([("r_p", 1.0), ("r_v", 50.0)]).expect("spec");
-    let mut sac = Sac::new(SacConfig::default(), OBS, ACT, spec).expect("sac");
     let mut rng = StdRng::seed_from_u64(0);
     let mut fill = |n: usize, lo: f32, hi: f32| -> Vec<f32> {
         (0..n).map(|_| rng.gen_range(lo..hi)).collect()
@@ -50,9 +55,17 @@ fn sac_update(c: &mut Criterion) {
         .warm_up_time(Duration::from_secs(3))
         .measurement_time(Duration::from_secs(15));
     g.throughput(Throughput::Elements(update_flops()));
-    g.bench_function("update_33bus_obs103_act4_h512_b128_two_critics", |bch| {
-        bch.iter(|| sac.update(&batch).expect("update"))
-    });
+    for (threads, name) in [
+        (1, "update_33bus_obs103_act4_h512_b128_two_critics"),
+        (2, "update_33bus_obs103_act4_h512_b128_two_critics_threads2"),
+    ] {
+        let cfg = SacConfig {
+            threads,
+            ..Default::default()
+        };
+        let mut sac = Sac::new(cfg, OBS, ACT, spec()).expect("sac");
+        g.bench_function(name, |bch| bch.iter(|| sac.update(&batch).expect("update")));
+    }
     let (m, k, n) = (128usize, 512usize, 512usize);
     let a = Mat::<f32>::from_fn(m, k, |i, j| ((i * 7 + j) % 13) as f32 * 0.01);
     let bm = Mat::<f32>::from_fn(k, n, |i, j| ((i + 3 * j) % 11) as f32 * 0.01);
@@ -73,4 +86,58 @@ fn sac_update(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, sac_update);
+/// One learning step of a paper-preset run without the environment: sample a batch from
+/// a filled replay buffer and update, `UPDATES_PER_STEP` times, then one behaviour action
+/// (`sample`) and one test action (`mode`). Throughput is learning steps.
+fn sac_learning_step(c: &mut Criterion) {
+    let mut rng = StdRng::seed_from_u64(1);
+    let mut buffer = ReplayBuffer::new(20_000, OBS, ACT, 2, false).expect("buffer");
+    let mut v = |n: usize, lo: f32, hi: f32| -> Vec<f32> {
+        (0..n).map(|_| rng.gen_range(lo..hi)).collect()
+    };
+    for _ in 0..buffer.capacity() {
+        let (obs, base, u, r) = (
+            v(OBS, -1.0, 1.0),
+            v(ACT, -1.0, 1.0),
+            v(ACT, -0.99, 0.99),
+            v(2, -0.1, 0.0),
+        );
+        buffer
+            .push(Transition {
+                obs: &obs,
+                base: &base,
+                u: &u,
+                reward: &r,
+                next_obs: &[],
+                next_base: &[],
+                terminated: false,
+            })
+            .expect("push");
+    }
+    let input = v(OBS + ACT, -1.0, 1.0);
+    let mut sac = Sac::new(SacConfig::default(), OBS, ACT, spec()).expect("sac");
+    let mut rng = StdRng::seed_from_u64(2);
+    let mut batch = Batch::default();
+    let (mut u, mut u_test) = (vec![0.0f32; ACT], vec![0.0f32; ACT]);
+    let mut g = c.benchmark_group("sac");
+    g.sample_size(20)
+        .warm_up_time(Duration::from_secs(3))
+        .measurement_time(Duration::from_secs(20));
+    g.throughput(Throughput::Elements(1));
+    g.bench_function("learning_step_33bus_4_updates_b128_buffer20k", |bch| {
+        bch.iter(|| {
+            for _ in 0..UPDATES_PER_STEP {
+                buffer
+                    .sample_into(BATCH, &mut rng, &mut batch)
+                    .expect("sample");
+                sac.update(&batch).expect("update");
+            }
+            let actor = sac.actor();
+            actor.sample(&input, &mut rng, &mut u).expect("act");
+            actor.mode(&input, &mut u_test).expect("mode");
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, sac_update, sac_learning_step);

@@ -5,6 +5,7 @@ use crate::checkpoint::{Checkpoint, CheckpointError};
 use crate::critic::CriticSet;
 use crate::nn::NnError;
 use crate::residual::ResidualActor;
+use crate::sac::ConfigError;
 
 /// Errors of a learner update.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -15,6 +16,9 @@ pub enum LearnError {
     /// The batch does not match the learner's dimensions.
     #[error("batch does not match the learner: {0}")]
     Batch(String),
+    /// The learner's configuration is invalid.
+    #[error(transparent)]
+    Config(ConfigError),
     /// A network error.
     #[error(transparent)]
     Nn(#[from] NnError),

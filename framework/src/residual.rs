@@ -18,8 +18,7 @@ pub trait ResidualActor {
     fn action_dim(&self) -> usize;
 
     /// Samples `u` into `u` and returns `log π(u | x)` (with the tanh correction).
-    fn sample(&self, input: &[f32], rng: &mut dyn RngCore, u: &mut [f32])
-        -> Result<f32, NnError>;
+    fn sample(&self, input: &[f32], rng: &mut dyn RngCore, u: &mut [f32]) -> Result<f32, NnError>;
 
     /// Writes the deterministic mode `tanh(μ(x))` into `u`.
     fn mode(&self, input: &[f32], u: &mut [f32]) -> Result<(), NnError>;

@@ -3,3 +3,4 @@
 mod common;
 mod components;
 mod learning;
+mod update_state;

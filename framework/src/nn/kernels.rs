@@ -1,7 +1,8 @@
-//! Dense row-major kernels on faer (`Par::Seq`, deterministic).
+//! Dense row-major kernels on faer (deterministic for a fixed thread count).
 
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
+use std::sync::Arc;
 
 /// A row-major `rows × cols` matrix with row stride `rs`, held as its column-major
 /// transpose (`cols × rows`, column stride `rs`): faer's native layout.
@@ -58,29 +59,77 @@ pub(crate) fn view_mut(s: &mut [f32], rows: usize, cols: usize, rs: usize) -> Ma
     MatMut::from_column_major_slice_with_stride_mut(s, cols, rows, rs)
 }
 
-/// `C ← A B` (`add = false`) or `C ← C + A B` (`add = true`) for row-major `C`, computed
-/// as `Cᵀ = Bᵀ Aᵀ` on column-major data.
-#[inline]
-pub(crate) fn gemm<'a, 'b>(dst_t: MatMut<'_, f32>, add: bool, a: impl AsT<'a>, b: impl AsT<'b>) {
-    let acc = if add { Accum::Add } else { Accum::Replace };
-    matmul(dst_t, acc, b.t(), a.t(), 1.0f32, Par::Seq);
-}
+/// How many threads the matmuls use: one (the default, on the calling thread), or two
+/// on a private pool, each computing half of the output columns (deterministic for a
+/// fixed thread count).
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Threads(Option<Arc<rayon::ThreadPool>>);
 
-/// Adds the bias row `b` to every row of `y` (`rows × b.len()`, contiguous).
-#[inline]
-pub(crate) fn add_bias(y: &mut [f32], b: &[f32]) {
-    for row in y.chunks_exact_mut(b.len()) {
-        for (x, bi) in row.iter_mut().zip(b) {
-            *x += bi;
+/// Output columns below which a matmul is not split.
+const SPLIT_MIN_COLS: usize = 64;
+
+impl Threads {
+    /// One thread.
+    pub(crate) const ONE: Threads = Threads(None);
+
+    /// `threads` threads (`≤ 1` means one; more than two are capped at two). Falls back
+    /// to one thread when the pool cannot be started.
+    pub(crate) fn new(threads: usize) -> Self {
+        if threads <= 1 {
+            return Self::ONE;
         }
+        Threads(
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(2)
+                .build()
+                .ok()
+                .map(Arc::new),
+        )
     }
 }
 
-/// `y ← max(y, 0)`.
+/// `C ← A B` (`add = false`) or `C ← C + A B` (`add = true`) for row-major `C`, computed
+/// as `Cᵀ = Bᵀ Aᵀ` on column-major data.
 #[inline]
-pub(crate) fn relu(y: &mut [f32]) {
-    for x in y {
-        *x = x.max(0.0);
+pub(crate) fn gemm<'a, 'b>(
+    dst_t: MatMut<'_, f32>,
+    add: bool,
+    a: impl AsT<'a>,
+    b: impl AsT<'b>,
+    par: &Threads,
+) {
+    let acc = if add { Accum::Add } else { Accum::Replace };
+    let (bt, at) = (b.t(), a.t());
+    match &par.0 {
+        Some(pool) if dst_t.nrows() >= SPLIT_MIN_COLS => {
+            let h = dst_t.nrows() / 2;
+            let (d0, d1) = dst_t.split_at_row_mut(h);
+            let (b0, b1) = bt.split_at_row(h);
+            pool.join(
+                || matmul(d0, acc, b0, at, 1.0f32, Par::Seq),
+                || matmul(d1, acc, b1, at, 1.0f32, Par::Seq),
+            );
+        }
+        _ => matmul(dst_t, acc, bt, at, 1.0f32, Par::Seq),
+    }
+}
+
+/// `y ← σ(y + b)` for every row of `y` (`rows × b.len()`, contiguous), `σ` = ReLU when
+/// `relu`, identity otherwise: bias and activation in one pass.
+#[inline]
+pub(crate) fn bias_act(y: &mut [f32], b: &[f32], relu: bool) {
+    if relu {
+        for row in y.chunks_exact_mut(b.len()) {
+            for (x, bi) in row.iter_mut().zip(b) {
+                *x = (*x + bi).max(0.0);
+            }
+        }
+    } else {
+        for row in y.chunks_exact_mut(b.len()) {
+            for (x, bi) in row.iter_mut().zip(b) {
+                *x += bi;
+            }
+        }
     }
 }
 
@@ -92,6 +141,13 @@ pub(crate) fn add_col_sums(db: &mut [f32], dz: &[f32]) {
             *d += g;
         }
     }
+}
+
+/// `db ← Σ_rows dz`.
+#[inline]
+pub(crate) fn col_sums(db: &mut [f32], dz: &[f32]) {
+    db.fill(0.0);
+    add_col_sums(db, dz);
 }
 
 /// ReLU backward on the post-activation `a`: `g ← g · 1[a > 0]`.
@@ -109,20 +165,24 @@ mod tests {
 
     #[test]
     fn gemm_row_major_small() {
-        let (m, k, n) = (4usize, 5usize, 21usize);
+        let (m, k, n) = (4usize, 5usize, 130usize);
         let a: Vec<f32> = (0..m * k).map(|x| x as f32 * 0.1).collect();
         let b: Vec<f32> = (0..k * n).map(|x| (x % 7) as f32 * 0.2).collect();
-        let mut c = vec![0.0f32; m * n];
-        gemm(
-            view_mut(&mut c, m, n, n),
-            false,
-            view(&a, m, k, k),
-            view(&b, k, n, n),
-        );
-        for i in 0..m {
-            for j in 0..n {
-                let r: f32 = (0..k).map(|p| a[i * k + p] * b[p * n + j]).sum();
-                assert!((c[i * n + j] - r).abs() < 1e-4);
+        for threads in [1, 2] {
+            let par = Threads::new(threads);
+            let mut c = vec![0.0f32; m * n];
+            gemm(
+                view_mut(&mut c, m, n, n),
+                false,
+                view(&a, m, k, k),
+                view(&b, k, n, n),
+                &par,
+            );
+            for i in 0..m {
+                for j in 0..n {
+                    let r: f32 = (0..k).map(|p| a[i * k + p] * b[p * n + j]).sum();
+                    assert!((c[i * n + j] - r).abs() < 1e-4);
+                }
             }
         }
     }

@@ -1,9 +1,16 @@
-//! Runtime-shaped multilayer perceptrons on dfdx 0.13 tensors.
+//! Runtime-shaped multilayer perceptrons: plain-data weights with a hand-written training
+//! pass, and the same ensembles on dfdx 0.13's tape.
 //!
-//! dfdx 0.13 fixes layer widths at compile time; here every parameter is a runtime-shaped
-//! dfdx tensor, a whole MLP ensemble is one custom dfdx tape operation (forward and
-//! backward matmuls run on faer), and parameters are updated with dfdx's own Adam kernel
-//! ([`dfdx::tensor_ops::AdamConfig::try_update`]).
+//! [`MlpWeights`] holds an ensemble's parameters in one contiguous slab; its
+//! [`MlpWeights::forward_traced`] / [`MlpWeights::backward_traced`] are the training pass
+//! the SAC learner runs (faer matmuls on views of activations kept in a reused [`TrainWorkspace`],
+//! bias and ReLU fused), and [`Adam`] steps a slab with the element formula of dfdx's Adam
+//! kernel ([`dfdx::tensor_ops::AdamConfig::try_update`]).
+//!
+//! dfdx 0.13 fixes layer widths at compile time; [`TrainableMlp`] makes every parameter a
+//! runtime-shaped dfdx tensor and a whole ensemble one custom dfdx tape operation. It is
+//! the reference the hand-written pass is checked against (and is itself checked against
+//! an f64 reference).
 //!
 //! An *ensemble* is `N` independent MLPs of the same shape evaluated on the same input,
 //! `y = [f_1(x), …, f_N(x)]`, with `f_n(x) = W_{n,L} σ(… σ(W_{n,1} x + b_{n,1}) …) + b_{n,L}`
@@ -17,7 +24,7 @@ mod weights;
 
 pub use adam::Adam;
 pub use trainable::{GradMode, TrainableMlp};
-pub use weights::{MlpShape, MlpWeights, Workspace};
+pub use weights::{MlpShape, MlpWeights, TrainWorkspace, Workspace};
 
 /// The tensor type flowing through the networks: `(batch, features)`, `f32`, CPU.
 pub type Mat<T = dfdx::tensor::NoneTape> =

@@ -32,9 +32,10 @@ impl TrainableMlp {
     /// Wraps initial weights.
     pub fn new(weights: MlpWeights, dev: &Cpu) -> Result<Self, NnError> {
         let mut params = Vec::new();
-        for (w, b) in weights.w.iter().zip(&weights.b) {
-            params.push(dev.try_tensor_from_vec(w.clone(), (w.len(),))?);
-            params.push(dev.try_tensor_from_vec(b.clone(), (b.len(),))?);
+        for l in 0..weights.shape().layers() {
+            let (w, b) = (weights.w(l), weights.b(l));
+            params.push(dev.try_tensor_from_vec(w.to_vec(), (w.len(),))?);
+            params.push(dev.try_tensor_from_vec(b.to_vec(), (b.len(),))?);
         }
         Ok(Self {
             weights: Arc::new(weights),
@@ -72,12 +73,9 @@ impl TrainableMlp {
     pub fn sync(&mut self) {
         let w = Arc::make_mut(&mut self.weights);
         for (k, p) in self.params.iter().enumerate() {
-            let dst = if k % 2 == 0 {
-                &mut w.w[k / 2]
-            } else {
-                &mut w.b[k / 2]
-            };
-            p.copy_into(dst);
+            let (rw, rb) = w.ranges(k / 2);
+            let dst = if k % 2 == 0 { rw } else { rb };
+            p.copy_into(&mut w.data[dst]);
         }
     }
 
@@ -88,9 +86,9 @@ impl TrainableMlp {
         }
         for (k, p) in self.params.iter_mut().enumerate() {
             let src = if k % 2 == 0 {
-                &weights.w[k / 2]
+                weights.w(k / 2)
             } else {
-                &weights.b[k / 2]
+                weights.b(k / 2)
             };
             p.copy_from(src);
         }
@@ -140,7 +138,7 @@ impl TrainableMlp {
                                 std::mem::take(&mut **grads.get_or_alloc_mut(&params[2 * l])?);
                             let mut db =
                                 std::mem::take(&mut **grads.get_or_alloc_mut(&params[2 * l + 1])?);
-                            weights.param_grads(l, a, dz, batch, &mut dw, &mut db);
+                            weights.accumulate_param_grads(l, a, dz, batch, &mut dw, &mut db);
                             **grads.get_or_alloc_mut(&params[2 * l])? = dw;
                             **grads.get_or_alloc_mut(&params[2 * l + 1])? = db;
                             Ok(())
@@ -227,15 +225,11 @@ mod tests {
         let batch = 4;
         let x: Vec<f32> = (0..batch * 5).map(|_| rng.gen_range(-1.0..1.0)).collect();
         let c: Vec<f32> = (0..batch * 6).map(|_| rng.gen_range(-1.0..1.0)).collect();
-        let w64: Vec<Vec<f64>> = weights
-            .w
-            .iter()
-            .map(|v| v.iter().map(|&a| a as f64).collect())
+        let w64: Vec<Vec<f64>> = (0..shape.layers())
+            .map(|l| weights.w(l).iter().map(|&a| a as f64).collect())
             .collect();
-        let b64: Vec<Vec<f64>> = weights
-            .b
-            .iter()
-            .map(|v| v.iter().map(|&a| a as f64).collect())
+        let b64: Vec<Vec<f64>> = (0..shape.layers())
+            .map(|l| weights.b(l).iter().map(|&a| a as f64).collect())
             .collect();
         let x64: Vec<f64> = x.iter().map(|&a| a as f64).collect();
         let loss64 = |w: &[Vec<f64>], b: &[Vec<f64>], x: &[f64]| -> f64 {
@@ -255,6 +249,17 @@ mod tests {
         for (a, r) in y.as_vec().iter().zip(&yref) {
             assert!((*a as f64 - r).abs() < 1e-5, "{a} vs {r}");
         }
+        // the hand-written training path (forward_traced / backward_traced) on the same x
+        let mut tr = crate::nn::TrainWorkspace::default();
+        let yh = weights.forward_traced(&x, batch, &mut tr).unwrap().to_vec();
+        for (a, r) in yh.iter().zip(&yref) {
+            assert!((*a as f64 - r).abs() < 1e-5, "hand-written {a} vs {r}");
+        }
+        let mut gslab = vec![f32::NAN; weights.num_params()];
+        let mut dxh = vec![f32::NAN; batch * 3];
+        weights
+            .backward_traced(&x, &mut tr, &c, Some(&mut gslab), Some((1..4, &mut dxh)))
+            .unwrap();
         // parameter gradients vs central differences
         let grads = (y * ct.clone()).sum().backward();
         let eps = 1e-6;
@@ -277,6 +282,12 @@ mod tests {
                     "param {k}[{idx}]: {} vs {num}",
                     g[idx]
                 );
+                let (rw, rb) = weights.ranges(l);
+                let h = gslab[if is_w { rw.start } else { rb.start } + idx];
+                assert!(
+                    (h as f64 - num).abs() < 1e-4 * (1.0 + num.abs()),
+                    "hand-written param {k}[{idx}]: {h} vs {num}"
+                );
             }
         }
         // input gradients for columns 1..4 only, parameters untouched
@@ -293,6 +304,13 @@ mod tests {
                 xm[idx] -= eps;
                 let num = (loss64(&w64, &b64, &xp) - loss64(&w64, &b64, &xm)) / (2.0 * eps);
                 let want = if (1..4).contains(&col) { num } else { 0.0 };
+                if (1..4).contains(&col) {
+                    let h = dxh[r * 3 + col - 1];
+                    assert!(
+                        (h as f64 - num).abs() < 1e-4 * (1.0 + num.abs()),
+                        "hand-written x[{r},{col}]: {h} vs {num}"
+                    );
+                }
                 assert!(
                     (gx[idx] as f64 - want).abs() < 1e-4 * (1.0 + want.abs()),
                     "x[{r},{col}]: {} vs {want}",

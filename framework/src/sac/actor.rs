@@ -75,9 +75,21 @@ impl GaussianActor {
         u: &mut Vec<f32>,
         logp: &mut Vec<f32>,
     ) -> Result<(), NnError> {
+        self.sample_batch_ws(input, batch, rng, &mut Workspace::default(), u, logp)
+    }
+
+    /// [`Self::sample_batch`] reusing the network workspace `ws`.
+    pub fn sample_batch_ws<R: Rng + ?Sized>(
+        &self,
+        input: &[f32],
+        batch: usize,
+        rng: &mut R,
+        ws: &mut Workspace,
+        u: &mut Vec<f32>,
+        logp: &mut Vec<f32>,
+    ) -> Result<(), NnError> {
         let m = self.act_dim;
-        let mut ws = Workspace::default();
-        let out = self.net.forward(input, batch, &mut ws)?;
+        let out = self.net.forward(input, batch, ws)?;
         u.clear();
         logp.clear();
         for row in out.chunks_exact(2 * m) {

@@ -57,6 +57,10 @@ pub struct SacConfig {
     pub actor_last_layer_init: f32,
     /// Seed of the initial weights and the update noise. Default `0`.
     pub seed: u64,
+    /// Threads of the update's matmuls: `1` (default, so parallel runs scale over
+    /// cores) or `2` (each matmul's output columns split over two threads; more are
+    /// capped at two). Results are deterministic for a fixed thread count.
+    pub threads: usize,
 }
 
 impl Default for SacConfig {
@@ -77,6 +81,7 @@ impl Default for SacConfig {
             log_std_max: 2.0,
             actor_last_layer_init: 1e-3,
             seed: 0,
+            threads: 1,
         }
     }
 }
@@ -141,6 +146,9 @@ impl SacConfig {
                 "actor_last_layer_init",
                 "must be finite and > 0",
             ));
+        }
+        if self.threads == 0 {
+            return Err(ConfigError::new("threads", "must be at least 1"));
         }
         Ok(())
     }

@@ -2,13 +2,13 @@
 
 use crate::critic::CriticSet;
 use crate::env::RewardSpec;
-use crate::nn::{MlpWeights, NnError, TrainableMlp, Workspace};
+use crate::nn::{MlpWeights, NnError, Workspace};
 
 /// `K` components × `T` twins, one fused ensemble whose net `j = t·K + k` is
 /// `Q_{k,t}`; input rows are `(u, s, a_b)`. Targets `Q̄` exist when `γ > 0`.
 #[derive(Debug, Clone)]
 pub struct SacCritics {
-    pub(crate) net: TrainableMlp,
+    pub(crate) net: MlpWeights,
     pub(crate) target: Option<MlpWeights>,
     spec: RewardSpec,
     twins: usize,
@@ -17,7 +17,7 @@ pub struct SacCritics {
 
 impl SacCritics {
     pub(crate) fn new(
-        net: TrainableMlp,
+        net: MlpWeights,
         target: Option<MlpWeights>,
         spec: RewardSpec,
         twins: usize,
@@ -34,7 +34,7 @@ impl SacCritics {
 
     /// The online critic weights.
     pub fn weights(&self) -> &MlpWeights {
-        self.net.weights()
+        &self.net
     }
 
     /// The target critic weights (`γ > 0` only).
@@ -76,7 +76,7 @@ impl CriticSet for SacCritics {
         x.extend_from_slice(u);
         x.extend_from_slice(input);
         let mut ws = Workspace::default();
-        let q = self.net.weights().forward(&x, 1, &mut ws)?;
+        let q = self.net.forward(&x, 1, &mut ws)?;
         self.min_over_twins(q, out);
         Ok(())
     }

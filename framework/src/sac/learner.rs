@@ -1,20 +1,30 @@
 //! The SAC update: critics, actor, temperature.
+//!
+//! One update is a hand-written forward and backward pass over reused workspaces (no
+//! allocation once warm): every matmul runs on faer views of the stored activations,
+//! bias and ReLU are one pass, the actor step differentiates the critics with respect to
+//! `u` only (no critic weight gradients), and each network takes one Adam pass over its
+//! contiguous parameter slab. The gradients are checked against dfdx's tape (which is
+//! checked against an f64 reference) in this module's tests.
+//!
+//! The update is all-or-nothing: the critic gradients, the actor gradients (against the
+//! critics as they were before this update) and the temperature gradient are computed
+//! and checked finite first; only then are the optimiser steps and the Polyak update
+//! applied. On error nothing changes, not even the learner's random stream.
 
 use super::{ConfigError, GaussianActor, SacConfig, SacCritics};
 use crate::buffer::Batch;
 use crate::checkpoint::{Checkpoint, CheckpointError};
 use crate::env::RewardSpec;
 use crate::learner::{LearnError, Learner, UpdateStats};
-use crate::nn::{all_finite, Adam, GradMode, Mat, MlpShape, MlpWeights, TrainableMlp, Workspace};
+use crate::nn::{all_finite, Adam, MlpShape, MlpWeights, TrainWorkspace, Workspace};
 use crate::residual::PersistActor;
-use dfdx::prelude::*;
 use crate::SeededRng;
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
 use std::path::Path;
 use std::sync::Arc;
 
-type Ot = OwnedTape<f32, Cpu>;
 const HALF_LN_2PI: f32 = 0.918_938_5;
 
 /// Soft actor-critic over residual actions with `K` component critics (see [`super`]).
@@ -25,25 +35,61 @@ pub struct Sac {
     obs_dim: usize,
     act_dim: usize,
     twins: usize,
-    dev: Cpu,
     rng: SeededRng,
-    actor_net: TrainableMlp,
     actor: GaussianActor,
-    placeholder: Arc<MlpWeights>,
     actor_opt: Adam,
     critics: SacCritics,
     critic_opt: Adam,
-    log_alpha: Tensor<(usize,), f32, Cpu>,
+    log_alpha: f32,
     alpha: f32,
     alpha_opt: Adam,
     target_entropy: f32,
-    weights: Tensor<(usize,), f32, Cpu>,
+    weights: Vec<f32>,
     weight_sum: f32,
+    s: Scratch,
+}
+
+/// Buffers of one update, reused from update to update.
+#[derive(Debug, Default)]
+struct Scratch {
+    /// Critic input rows `(u, x)`.
+    rows: Vec<f32>,
+    /// Critic targets, `B × T·K`.
+    y: Vec<f32>,
+    /// `∂L/∂Q`, `B × T·K`.
+    dq: Vec<f32>,
+    /// The critics' trace (critic step, then the actor step's critic pass).
+    critic_tr: TrainWorkspace,
+    critic_grads: Vec<f32>,
+    actor_tr: TrainWorkspace,
+    actor_grads: Vec<f32>,
+    /// Noise `ξ`, `tanh z`, `σ`, `u` of the actor step, `B × m` each.
+    xi: Vec<f32>,
+    th: Vec<f32>,
+    sd: Vec<f32>,
+    u: Vec<f32>,
+    logp: Vec<f32>,
+    /// `∂L/∂u`, `B × m`, and `∂L/∂(μ, z)`, `B × 2m`.
+    du: Vec<f32>,
+    dout: Vec<f32>,
+    /// Bootstrapped targets (`γ > 0`).
+    u_next: Vec<f32>,
+    lp_next: Vec<f32>,
+    ws: Workspace,
+}
+
+/// What an update applies once everything is known to be finite.
+struct Pending {
+    critic_loss: Vec<f64>,
+    actor_loss: f64,
+    entropy: f64,
+    /// The temperature optimiser and `(log α, α)` after its step, when tuned.
+    alpha: Option<(Adam, f32, f32)>,
 }
 
 impl From<ConfigError> for LearnError {
     fn from(e: ConfigError) -> Self {
-        LearnError::Batch(e.to_string())
+        LearnError::Config(e)
     }
 }
 
@@ -63,7 +109,6 @@ impl Sac {
             ));
         }
         let mut rng = SeededRng::seed_from_u64(cfg.seed);
-        let dev = Cpu::default();
         let twins = cfg.twins();
         let k = spec.len();
         let actor_w = MlpWeights::init(
@@ -87,59 +132,39 @@ impl Sac {
             &mut rng,
         )?;
         let target = (cfg.gamma > 0.0).then(|| critic_w.clone());
-        let actor_net = TrainableMlp::new(actor_w, &dev)?;
-        let actor = GaussianActor::new(
-            actor_net.weights_arc(),
-            act_dim,
-            cfg.log_std_min,
-            cfg.log_std_max,
-        )?;
-        let placeholder = Arc::new(MlpWeights::init(
-            MlpShape {
-                input: 1,
-                hidden: vec![],
-                output: 1,
-                nets: 1,
-            },
-            None,
-            &mut SeededRng::seed_from_u64(0),
-        )?);
-        let critics = SacCritics::new(
-            TrainableMlp::new(critic_w, &dev)?,
-            target,
-            spec.clone(),
-            twins,
-            act_dim,
-        );
-        let w: Vec<f32> = spec.weights().iter().map(|&x| x as f32).collect();
-        let weight_sum = w.iter().sum();
-        let weights = dev
-            .try_tensor_from_vec(w, (k,))
-            .map_err(crate::nn::NnError::from)?;
-        let log_alpha = dev
-            .try_tensor_from_vec(vec![cfg.init_alpha.ln() as f32], (1,))
-            .map_err(crate::nn::NnError::from)?;
+        let (na, nc) = (actor_w.num_params(), critic_w.num_params());
+        let actor =
+            GaussianActor::new(Arc::new(actor_w), act_dim, cfg.log_std_min, cfg.log_std_max)?;
+        let critics = SacCritics::new(critic_w, target, spec.clone(), twins, act_dim);
+        let weights: Vec<f32> = spec.weights().iter().map(|&x| x as f32).collect();
+        let weight_sum = weights.iter().sum();
         let target_entropy = cfg.target_entropy.unwrap_or(-(act_dim as f64)) as f32;
+        let s = Scratch {
+            critic_tr: TrainWorkspace::with_threads(cfg.threads),
+            actor_tr: TrainWorkspace::with_threads(cfg.threads),
+            critic_grads: vec![0.0; nc],
+            actor_grads: vec![0.0; na],
+            ws: Workspace::with_threads(cfg.threads),
+            ..Default::default()
+        };
         Ok(Self {
-            actor_opt: Adam::new(cfg.lr_actor),
-            critic_opt: Adam::new(cfg.lr_critic),
-            alpha_opt: Adam::new(cfg.lr_alpha),
+            actor_opt: Adam::new(cfg.lr_actor, na),
+            critic_opt: Adam::new(cfg.lr_critic, nc),
+            alpha_opt: Adam::new(cfg.lr_alpha, 1),
+            log_alpha: cfg.init_alpha.ln() as f32,
             alpha: cfg.init_alpha as f32,
             cfg,
             spec,
             obs_dim,
             act_dim,
             twins,
-            dev,
             rng,
-            actor_net,
             actor,
-            placeholder,
             critics,
-            log_alpha,
             target_entropy,
             weights,
             weight_sum,
+            s,
         })
     }
 
@@ -151,6 +176,11 @@ impl Sac {
     /// Current temperature `α`.
     pub fn alpha(&self) -> f64 {
         f64::from(self.alpha)
+    }
+
+    /// Current `log α` (the parameter the temperature optimiser updates).
+    pub fn log_alpha(&self) -> f32 {
+        self.log_alpha
     }
 
     /// Number of updates done.
@@ -183,6 +213,12 @@ impl Sac {
         if self.bootstraps() && b.next_input.len() != b.len * n {
             return bad("next_input");
         }
+        if !all_finite(&b.input) || !all_finite(&b.u) || !all_finite(&b.reward) {
+            return Err(LearnError::NonFinite("batch"));
+        }
+        if self.bootstraps() && !all_finite(&b.next_input) {
+            return Err(LearnError::NonFinite("batch"));
+        }
         Ok(())
     }
 
@@ -198,32 +234,31 @@ impl Sac {
         }
     }
 
-    /// Critic regression targets `y`, `B × T·K`, column `t·K + k`.
-    fn targets(&mut self, batch: &Batch) -> Result<Vec<f32>, LearnError> {
+    /// Critic regression targets `y` into `s.y`, `B × T·K`, column `t·K + k`.
+    fn targets(&mut self, batch: &Batch) -> Result<(), LearnError> {
         let (b, k, t) = (batch.len, self.spec.len(), self.twins);
         let tk = t * k;
-        let mut y = vec![0.0f32; b * tk];
+        let s = &mut self.s;
+        s.y.clear();
+        s.y.resize(b * tk, 0.0);
         let gamma = self.cfg.gamma as f32;
-        let mut next_q = Vec::new();
-        let mut lp_next = Vec::new();
+        let mut next_q: &[f32] = &[];
         if gamma > 0.0 {
-            let mut u_next = Vec::new();
-            self.actor.sample_batch(
+            self.actor.sample_batch_ws(
                 &batch.next_input,
                 b,
                 &mut self.rng,
-                &mut u_next,
-                &mut lp_next,
+                &mut s.ws,
+                &mut s.u_next,
+                &mut s.lp_next,
             )?;
-            let mut rows = Vec::new();
-            Self::critic_rows(&u_next, &batch.next_input, b, &mut rows);
+            Self::critic_rows(&s.u_next, &batch.next_input, b, &mut s.rows);
             let target = self
                 .critics
                 .target
                 .as_ref()
                 .ok_or(LearnError::Batch("no target critics".into()))?;
-            let mut ws = Workspace::default();
-            next_q = target.forward(&rows, b, &mut ws)?.to_vec();
+            next_q = target.forward(&s.rows, b, &mut s.ws)?;
         }
         let mut qmin = vec![0.0f32; k];
         for r in 0..b {
@@ -231,172 +266,220 @@ impl Sac {
                 self.critics
                     .min_over_twins(&next_q[r * tk..(r + 1) * tk], &mut qmin);
             }
-            for kk in 0..k {
+            for (kk, &qk) in qmin.iter().enumerate() {
                 let mut v = batch.reward[r * k + kk];
                 if gamma > 0.0 {
                     v += gamma
                         * batch.not_done[r]
-                        * (qmin[kk] - self.alpha * lp_next[r] / self.weight_sum);
+                        * (qk - self.alpha * s.lp_next[r] / self.weight_sum);
                 }
                 for tt in 0..t {
-                    y[r * tk + tt * k + kk] = v;
+                    s.y[r * tk + tt * k + kk] = v;
                 }
             }
         }
-        if !all_finite(&y) {
+        if !all_finite(&s.y) {
             return Err(LearnError::NonFinite("critic target"));
         }
-        Ok(y)
+        Ok(())
     }
 
-    fn critic_step(&mut self, batch: &Batch, y: Vec<f32>) -> Result<Vec<f64>, LearnError> {
+    /// Critic gradients of `L = (1/B) Σ (Q − y)²` into `s.critic_grads`; returns the
+    /// loss per component (mean over twins).
+    fn critic_grads(&mut self, batch: &Batch) -> Result<Vec<f64>, LearnError> {
         let (b, k, t) = (batch.len, self.spec.len(), self.twins);
         let tk = t * k;
-        let mut rows = Vec::new();
-        Self::critic_rows(&batch.u, &batch.input, b, &mut rows);
-        let width = rows.len() / b;
-        let x: Mat = self
-            .dev
-            .try_tensor_from_vec(rows, (b, width))
-            .map_err(crate::nn::NnError::from)?;
-        let q = self
-            .critics
-            .net
-            .forward(x.traced(Gradients::leaky()), GradMode::Params)?;
-        let qv = q.as_vec();
+        let s = &mut self.s;
+        Self::critic_rows(&batch.u, &batch.input, b, &mut s.rows);
+        let net = &self.critics.net;
+        let q = net.forward_traced(&s.rows, b, &mut s.critic_tr)?;
         let mut closs = vec![0.0f64; k];
-        for (j, (qq, yy)) in qv.iter().zip(&y).enumerate() {
-            closs[j % tk % k] += f64::from((qq - yy) * (qq - yy));
+        let scale = 2.0 / b as f32;
+        s.dq.clear();
+        for (j, (qq, yy)) in q.iter().zip(&s.y).enumerate() {
+            let e = qq - yy;
+            closs[j % tk % k] += f64::from(e * e);
+            s.dq.push(scale * e);
         }
         for c in &mut closs {
             *c /= (b * t) as f64;
         }
-        let yt: Mat = self
-            .dev
-            .try_tensor_from_vec(y, (b, tk))
-            .map_err(crate::nn::NnError::from)?;
-        let loss = (q - yt).square().mean() * (tk as f32);
-        let lv: f32 = loss.array();
-        if !lv.is_finite() {
+        if !closs.iter().all(|c| c.is_finite()) || !all_finite(&s.dq) {
             return Err(LearnError::NonFinite("critic loss"));
         }
-        let mut grads = loss.backward();
-        self.critic_opt.step(&mut self.critics.net, &mut grads)?;
-        if let Some(target) = self.critics.target.as_mut() {
-            target.polyak_from(self.critics.net.weights(), self.cfg.tau as f32)?;
+        net.backward_traced(
+            &s.rows,
+            &mut s.critic_tr,
+            &s.dq,
+            Some(&mut s.critic_grads),
+            None,
+        )?;
+        if !all_finite(&s.critic_grads) {
+            return Err(LearnError::NonFinite("critic gradient"));
         }
         Ok(closs)
     }
 
-    /// Actor step; returns `(loss, log π per row)`.
-    fn actor_step(&mut self, batch: &Batch) -> Result<(f64, Vec<f32>), LearnError> {
+    /// Actor gradients of `L = (1/B) Σ [α log π(u|x) − Σ_k w_k min_j Q_{k,j}(x, u)]` into
+    /// `s.actor_grads`, `u = tanh(μ + σ ⊙ ξ)`, through the current (not yet updated)
+    /// critics; `log π` per row into `s.logp`. Returns the loss.
+    fn actor_grads(&mut self, batch: &Batch) -> Result<f64, LearnError> {
         let (b, m, k, t) = (batch.len, self.act_dim, self.spec.len(), self.twins);
-        let d = self.obs_dim + m;
-        let nn = |e: CpuError| LearnError::Nn(e.into());
-        let x: Mat = self
-            .dev
-            .try_tensor_from_vec(batch.input.clone(), (b, d))
-            .map_err(nn)?;
-        let out = self
-            .actor_net
-            .forward(x.clone().traced(Gradients::leaky()), GradMode::Params)?;
-        let (out, tape) = out.split_tape();
-        let mean = out
-            .clone()
-            .put_tape(tape)
-            .try_slice((.., 0..m))
-            .map_err(nn)?;
-        let z = out.retaped::<Ot>().try_slice((.., m..2 * m)).map_err(nn)?;
+        let tk = t * k;
+        if t > 2 {
+            return Err(LearnError::Batch("at most two twins per component".into()));
+        }
         let (lo, hi) = (self.cfg.log_std_min, self.cfg.log_std_max);
-        let log_std = (z.tanh() + 1.0) * (0.5 * (hi - lo)) + lo;
-        let (log_std, tape) = log_std.split_tape();
-        let std = log_std.clone().put_tape(tape).exp();
-        let log_std = log_std.retaped::<Ot>();
-        let noise: Vec<f32> = (0..b * m)
-            .map(|_| self.rng.sample(StandardNormal))
-            .collect();
-        let c0: Vec<f32> = noise
-            .iter()
-            .map(|xi| -0.5 * xi * xi - HALF_LN_2PI - 2.0 * std::f32::consts::LN_2)
-            .collect();
-        let xi: Mat = self.dev.try_tensor_from_vec(noise, (b, m)).map_err(nn)?;
-        let c0: Mat = self.dev.try_tensor_from_vec(c0, (b, m)).map_err(nn)?;
-        let pre = mean + std * xi;
-        let (pre, tape) = pre.split_tape();
-        let u = pre.clone().put_tape(tape).tanh();
-        // z2 = −2p; ln(1 − tanh² p) = 2(ln 2 − p − softplus(−2p)) = 2 ln 2 + z2 − 2 softplus(z2).
-        let z2 = pre.retaped::<Ot>() * (-2.0);
-        let (z2, tape) = z2.split_tape();
-        let z2_lin = z2.clone().put_tape(tape);
-        let softplus =
-            z2.retaped::<Ot>().relu() + (z2.retaped::<Ot>().abs().negate().exp() + 1.0).ln();
-        // log π = Σ [−ξ²/2 − ln(2π)/2 − log σ − ln(1 − tanh² p)]
-        let elem = softplus * 2.0 - log_std - z2_lin + c0;
-        let logp = elem.sum::<(usize,), Axis<1>>();
-        let logp_v = logp.as_vec();
-        let xu = (u, x).try_concat_along(Axis::<1>).map_err(nn)?;
-        let q = self.critics.net.forward(xu, GradMode::Input(0..m))?;
-        let qmin = if t == 1 {
-            q
-        } else {
-            let (q, tape) = q.split_tape();
-            let mut acc = q.clone().put_tape(tape).try_slice((.., 0..k)).map_err(nn)?;
-            for tt in 1..t {
-                let next = q
-                    .retaped::<Ot>()
-                    .try_slice((.., tt * k..(tt + 1) * k))
-                    .map_err(nn)?;
-                acc = acc.minimum(next);
+        let half = 0.5 * (hi - lo);
+        let alpha = self.alpha;
+        let s = &mut self.s;
+        let actor = &self.actor.net;
+        let out = actor.forward_traced(&batch.input, b, &mut s.actor_tr)?;
+        s.xi.clear();
+        s.xi.extend((0..b * m).map(|_| -> f32 { self.rng.sample(StandardNormal) }));
+        for v in [&mut s.th, &mut s.sd, &mut s.u] {
+            v.resize(b * m, 0.0);
+        }
+        s.logp.clear();
+        for (r, row) in out.chunks_exact(2 * m).enumerate() {
+            let mut lp = 0.0f32;
+            for i in 0..m {
+                let j = r * m + i;
+                let (mu, z, xi) = (row[i], row[m + i], s.xi[j]);
+                let th = z.tanh();
+                let ls = (th + 1.0) * half + lo;
+                let sd = ls.exp();
+                let p = mu + sd * xi;
+                // ln(1 − tanh² p) = 2 ln 2 + z2 − 2 softplus(z2), z2 = −2p
+                let z2 = p * -2.0;
+                let softplus = z2.max(0.0) + ((-z2.abs()).exp() + 1.0).ln();
+                let c0 = -0.5 * xi * xi - HALF_LN_2PI - 2.0 * std::f32::consts::LN_2;
+                lp += softplus * 2.0 - ls - z2 + c0;
+                s.th[j] = th;
+                s.sd[j] = sd;
+                s.u[j] = p.tanh();
             }
-            acc
-        };
-        let wb = self.weights.clone().broadcast_like::<_, Axis<0>>(&(b, k));
-        let qw = (qmin * wb).sum::<(usize,), Axis<1>>();
-        let loss = (logp * self.alpha - qw).mean();
-        let lv: f32 = loss.array();
-        if !lv.is_finite() || !all_finite(&logp_v) {
+            s.logp.push(lp);
+        }
+        if !all_finite(&s.logp) || !all_finite(&s.u) {
             return Err(LearnError::NonFinite("actor loss"));
         }
-        let mut grads = loss.backward();
-        // Drop the acting handle so the optimiser updates the weights in place.
-        self.actor.net = Arc::clone(&self.placeholder);
-        let res = self.actor_opt.step(&mut self.actor_net, &mut grads);
-        self.actor.net = self.actor_net.weights_arc();
-        res?;
-        Ok((f64::from(lv), logp_v))
+        // Q(x, u) on the critics as they are, and ∂L/∂Q through the minimum over twins
+        // (ties split the gradient, as dfdx's `minimum`).
+        Self::critic_rows(&s.u, &batch.input, b, &mut s.rows);
+        let critic = &self.critics.net;
+        let q = critic.forward_traced(&s.rows, b, &mut s.critic_tr)?;
+        let inv_b = 1.0 / b as f32;
+        s.dq.clear();
+        s.dq.resize(b * tk, 0.0);
+        let mut loss = 0.0f64;
+        for r in 0..b {
+            let qr = &q[r * tk..(r + 1) * tk];
+            let mut qw = 0.0f32;
+            for kk in 0..k {
+                let mut g = -self.weights[kk] * inv_b;
+                let acc = if t == 2 {
+                    let (x, y) = (qr[kk], qr[k + kk]);
+                    let (dx, dy) = if x < y {
+                        (1.0, 0.0)
+                    } else if x > y {
+                        (0.0, 1.0)
+                    } else {
+                        (0.5, 0.5)
+                    };
+                    s.dq[r * tk + k + kk] = g * dy;
+                    g *= dx;
+                    x.min(y)
+                } else {
+                    qr[kk]
+                };
+                s.dq[r * tk + kk] = g;
+                qw += acc * self.weights[kk];
+            }
+            loss += f64::from(s.logp[r] * alpha - qw);
+        }
+        loss /= b as f64;
+        if !loss.is_finite() {
+            return Err(LearnError::NonFinite("actor loss"));
+        }
+        s.du.resize(b * m, 0.0);
+        critic.backward_traced(
+            &s.rows,
+            &mut s.critic_tr,
+            &s.dq,
+            None,
+            Some((0..m, &mut s.du)),
+        )?;
+        // back through u = tanh(p), p = μ + σ ξ, log σ = lo + (hi − lo)(tanh z + 1)/2 and
+        // log π = Σ [c − log σ + 2p + 2 softplus(−2p)] (∂/∂p = 2 tanh p)
+        let g_lp = alpha * inv_b;
+        s.dout.resize(b * 2 * m, 0.0);
+        for r in 0..b {
+            for i in 0..m {
+                let j = r * m + i;
+                let u = s.u[j];
+                let dp = s.du[j] * (1.0 - u * u) + g_lp * (2.0 * u);
+                let dls = dp * s.xi[j] * s.sd[j] - g_lp;
+                s.dout[r * 2 * m + i] = dp;
+                s.dout[r * 2 * m + m + i] = dls * half * (1.0 - s.th[j] * s.th[j]);
+            }
+        }
+        actor.backward_traced(
+            &batch.input,
+            &mut s.actor_tr,
+            &s.dout,
+            Some(&mut s.actor_grads),
+            None,
+        )?;
+        if !all_finite(&s.actor_grads) {
+            return Err(LearnError::NonFinite("actor gradient"));
+        }
+        Ok(loss)
     }
 
-    fn alpha_step(&mut self, logp: &[f32]) -> Result<(), LearnError> {
-        if !self.cfg.autotune_alpha {
-            return Ok(());
-        }
-        let mean = logp.iter().sum::<f32>() / logp.len() as f32;
-        let c = -(mean + self.target_entropy);
-        let loss = (self.log_alpha.clone().traced(Gradients::leaky()) * c).sum();
-        let mut grads = loss.backward();
-        self.alpha_opt
-            .step_tensors(std::slice::from_mut(&mut self.log_alpha), &mut grads)?;
-        let a = self.log_alpha.as_vec()[0].exp();
-        if !a.is_finite() {
-            return Err(LearnError::NonFinite("alpha"));
-        }
-        self.alpha = a;
-        Ok(())
+    /// Everything of an update that changes no weights.
+    fn compute(&mut self, batch: &Batch) -> Result<Pending, LearnError> {
+        self.targets(batch)?;
+        let critic_loss = self.critic_grads(batch)?;
+        let actor_loss = self.actor_grads(batch)?;
+        let logp = &self.s.logp;
+        let sum = logp.iter().sum::<f32>();
+        let entropy = -f64::from(sum) / logp.len() as f64;
+        let alpha = if self.cfg.autotune_alpha {
+            // L(log α) = log α · c, c = −(mean log π + H̄)
+            let c = -(sum / logp.len() as f32 + self.target_entropy);
+            if !c.is_finite() {
+                return Err(LearnError::NonFinite("alpha gradient"));
+            }
+            let mut opt = self.alpha_opt.clone();
+            let mut la = [self.log_alpha];
+            opt.step(&mut la, &[c])?;
+            let a = la[0].exp();
+            if !la[0].is_finite() || !a.is_finite() {
+                return Err(LearnError::NonFinite("alpha"));
+            }
+            Some((opt, la[0], a))
+        } else {
+            None
+        };
+        Ok(Pending {
+            critic_loss,
+            actor_loss,
+            entropy,
+            alpha,
+        })
     }
 
     /// Saves actor, critics, target critics and `log α` to one safetensors file
-    /// (atomic). Optimiser moments are not saved.
+    /// (atomic). Optimiser moments are not saved (see [`Learner::save_state`]).
     pub fn save(&self, path: impl AsRef<Path>) -> Result<(), CheckpointError> {
         let mut ckpt = Checkpoint::default();
         self.actor.save_into("actor", &mut ckpt)?;
-        self.critics
-            .net
-            .weights()
-            .to_checkpoint("critic", &mut ckpt)?;
+        self.critics.net.to_checkpoint("critic", &mut ckpt)?;
         if let Some(t) = &self.critics.target {
             t.to_checkpoint("critic_target", &mut ckpt)?;
         }
-        ckpt.push("log_alpha", vec![1], self.log_alpha.as_vec());
+        ckpt.push("log_alpha", vec![1], vec![self.log_alpha]);
         ckpt.set_meta("sac.config", &self.cfg)?;
         ckpt.write(path)
     }
@@ -404,10 +487,6 @@ impl Sac {
     /// Loads weights saved by [`Self::save`] into this learner (shapes must match).
     pub fn load_weights(&mut self, path: impl AsRef<Path>) -> Result<(), CheckpointError> {
         let ckpt = Checkpoint::read(path)?;
-        let inv = |name: &str, e: crate::nn::NnError| CheckpointError::Invalid {
-            name: name.into(),
-            reason: e.to_string(),
-        };
         let actor = GaussianActor::load_from("actor", &ckpt)?;
         let critic = MlpWeights::from_checkpoint("critic", &ckpt)?;
         let target = match self.critics.target {
@@ -428,7 +507,7 @@ impl Sac {
             });
         }
         // Validate both shapes before changing anything.
-        if actor.weights().shape() != self.actor_net.shape() {
+        if actor.weights().shape() != self.actor.net.shape() {
             return Err(CheckpointError::Invalid {
                 name: "actor".into(),
                 reason: "shape differs from this learner".into(),
@@ -440,20 +519,52 @@ impl Sac {
                 reason: "shape differs from this learner".into(),
             });
         }
-        self.actor.net = Arc::clone(&self.placeholder);
-        self.actor_net
-            .set_weights(actor.weights().clone())
-            .map_err(|e| inv("actor", e))?;
-        self.actor.net = self.actor_net.weights_arc();
-        self.critics
-            .net
-            .set_weights(critic)
-            .map_err(|e| inv("critic", e))?;
+        self.actor.net = Arc::new(actor.weights().clone());
+        self.critics.net = critic;
         self.critics.target = target;
-        self.log_alpha.copy_from(&[la]);
+        self.log_alpha = la;
         self.alpha = la.exp();
         Ok(())
     }
+
+    /// Optimiser state as checkpoint entries: moments laid out like `like`'s weights.
+    fn adam_to_checkpoint(
+        like: &MlpWeights,
+        prefix: &str,
+        opt: &Adam,
+        ckpt: &mut Checkpoint,
+    ) -> Result<(), CheckpointError> {
+        let (m1, m2) = opt.moments();
+        like.slab_to_checkpoint(prefix, ".adam_m1", m1, ckpt);
+        like.slab_to_checkpoint(prefix, ".adam_m2", m2, ckpt);
+        ckpt.set_meta(&format!("{prefix}.adam_steps"), &opt.steps())
+    }
+
+    fn adam_from_checkpoint(
+        like: &MlpWeights,
+        prefix: &str,
+        lr: f64,
+        ckpt: &Checkpoint,
+    ) -> Result<Adam, CheckpointError> {
+        let m1 = MlpWeights::slab_from_checkpoint(like.shape(), prefix, ".adam_m1", ckpt)?;
+        let m2 = MlpWeights::slab_from_checkpoint(like.shape(), prefix, ".adam_m2", ckpt)?;
+        let t: i32 = ckpt.meta(&format!("{prefix}.adam_steps"))?;
+        let mut opt = Adam::new(lr, like.num_params());
+        opt.set_state(t, m1, m2)
+            .map_err(|e| CheckpointError::Invalid {
+                name: format!("{prefix}.adam_steps"),
+                reason: e.to_string(),
+            })?;
+        Ok(opt)
+    }
+}
+
+/// The learner's fixed sizes, stored beside its state so a mismatch is refused.
+#[derive(Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+struct StateDims {
+    obs_dim: usize,
+    act_dim: usize,
+    spec: RewardSpec,
 }
 
 impl Learner for Sac {
@@ -474,16 +585,311 @@ impl Learner for Sac {
 
     fn update(&mut self, batch: &Batch) -> Result<UpdateStats, LearnError> {
         self.check_batch(batch)?;
-        let y = self.targets(batch)?;
-        let critic_loss = self.critic_step(batch, y)?;
-        let (actor_loss, logp) = self.actor_step(batch)?;
-        self.alpha_step(&logp)?;
-        let entropy = -f64::from(logp.iter().sum::<f32>()) / logp.len() as f64;
+        let rng = self.rng.clone();
+        let p = match self.compute(batch) {
+            Ok(p) => p,
+            Err(e) => {
+                self.rng = rng;
+                return Err(e);
+            }
+        };
+        // Everything is finite: apply every step (these cannot fail, sizes are fixed).
+        self.critic_opt
+            .step(&mut self.critics.net.data, &self.s.critic_grads)?;
+        if let Some(target) = self.critics.target.as_mut() {
+            target.polyak_from(&self.critics.net, self.cfg.tau as f32)?;
+        }
+        // In place when no one else holds the actor's weights (a copy otherwise).
+        let actor = Arc::make_mut(&mut self.actor.net);
+        self.actor_opt.step(&mut actor.data, &self.s.actor_grads)?;
+        if let Some((opt, la, a)) = p.alpha {
+            self.alpha_opt = opt;
+            self.log_alpha = la;
+            self.alpha = a;
+        }
         Ok(UpdateStats {
-            critic_loss,
-            actor_loss,
+            critic_loss: p.critic_loss,
+            actor_loss: p.actor_loss,
             alpha: f64::from(self.alpha),
-            entropy,
+            entropy: p.entropy,
         })
+    }
+
+    fn save_state(&self, prefix: &str, ckpt: &mut Checkpoint) -> Result<(), CheckpointError> {
+        let actor = &self.actor.net;
+        let critic = &self.critics.net;
+        actor.to_checkpoint(&format!("{prefix}.actor"), ckpt)?;
+        critic.to_checkpoint(&format!("{prefix}.critic"), ckpt)?;
+        if let Some(t) = &self.critics.target {
+            t.to_checkpoint(&format!("{prefix}.critic_target"), ckpt)?;
+        }
+        Self::adam_to_checkpoint(actor, &format!("{prefix}.actor"), &self.actor_opt, ckpt)?;
+        Self::adam_to_checkpoint(critic, &format!("{prefix}.critic"), &self.critic_opt, ckpt)?;
+        let (m1, m2) = self.alpha_opt.moments();
+        ckpt.push(
+            format!("{prefix}.log_alpha"),
+            vec![4],
+            vec![self.log_alpha, self.alpha, m1[0], m2[0]],
+        );
+        ckpt.set_meta(
+            &format!("{prefix}.log_alpha.adam_steps"),
+            &self.alpha_opt.steps(),
+        )?;
+        ckpt.set_meta(&format!("{prefix}.rng"), &self.rng)?;
+        ckpt.set_meta(&format!("{prefix}.config"), &self.cfg)?;
+        ckpt.set_meta(
+            &format!("{prefix}.dims"),
+            &StateDims {
+                obs_dim: self.obs_dim,
+                act_dim: self.act_dim,
+                spec: self.spec.clone(),
+            },
+        )
+    }
+
+    fn load_state(&mut self, prefix: &str, ckpt: &Checkpoint) -> Result<(), CheckpointError> {
+        let invalid = |name: &str, reason: &str| CheckpointError::Invalid {
+            name: format!("{prefix}.{name}"),
+            reason: reason.into(),
+        };
+        let cfg: SacConfig = ckpt.meta(&format!("{prefix}.config"))?;
+        // The thread count is a run-time setting, not part of the learner's state.
+        let same = SacConfig {
+            threads: self.cfg.threads,
+            ..cfg
+        } == self.cfg;
+        if !same {
+            return Err(invalid(
+                "config",
+                "differs from this learner's configuration",
+            ));
+        }
+        let dims: StateDims = ckpt.meta(&format!("{prefix}.dims"))?;
+        let mine = StateDims {
+            obs_dim: self.obs_dim,
+            act_dim: self.act_dim,
+            spec: self.spec.clone(),
+        };
+        if dims != mine {
+            return Err(invalid(
+                "dims",
+                "sizes or reward spec differ from this learner",
+            ));
+        }
+        let actor = MlpWeights::from_checkpoint(&format!("{prefix}.actor"), ckpt)?;
+        let critic = MlpWeights::from_checkpoint(&format!("{prefix}.critic"), ckpt)?;
+        if actor.shape() != self.actor.net.shape() {
+            return Err(invalid("actor", "shape differs from this learner"));
+        }
+        if critic.shape() != self.critics.net.shape() {
+            return Err(invalid("critic", "shape differs from this learner"));
+        }
+        let target = match self.critics.target {
+            Some(_) => {
+                let t = MlpWeights::from_checkpoint(&format!("{prefix}.critic_target"), ckpt)?;
+                if t.shape() != critic.shape() {
+                    return Err(invalid("critic_target", "shape differs from the critic"));
+                }
+                Some(t)
+            }
+            None => None,
+        };
+        let actor_opt = Self::adam_from_checkpoint(
+            &actor,
+            &format!("{prefix}.actor"),
+            self.cfg.lr_actor,
+            ckpt,
+        )?;
+        let critic_opt = Self::adam_from_checkpoint(
+            &critic,
+            &format!("{prefix}.critic"),
+            self.cfg.lr_critic,
+            ckpt,
+        )?;
+        let la = &ckpt.tensor(&format!("{prefix}.log_alpha"), 4)?.data;
+        if !all_finite(la) {
+            return Err(invalid("log_alpha", "non-finite value"));
+        }
+        let t: i32 = ckpt.meta(&format!("{prefix}.log_alpha.adam_steps"))?;
+        let mut alpha_opt = Adam::new(self.cfg.lr_alpha, 1);
+        alpha_opt
+            .set_state(t, vec![la[2]], vec![la[3]])
+            .map_err(|e| invalid("log_alpha.adam_steps", &e.to_string()))?;
+        let rng: SeededRng = ckpt.meta(&format!("{prefix}.rng"))?;
+        // Everything read and checked: now change the learner.
+        self.actor.net = Arc::new(actor);
+        self.critics.net = critic;
+        self.critics.target = target;
+        self.actor_opt = actor_opt;
+        self.critic_opt = critic_opt;
+        self.alpha_opt = alpha_opt;
+        self.log_alpha = la[0];
+        self.alpha = la[1];
+        self.rng = rng;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! The hand-written gradients against dfdx's tape on the same losses (dfdx's
+    //! ensemble op is itself checked against an f64 reference in `nn::trainable`).
+    use super::*;
+    use crate::nn::{GradMode, Mat, TrainableMlp};
+    use dfdx::prelude::*;
+
+    type Ot = OwnedTape<f32, Cpu>;
+
+    fn rel_close(a: &[f32], b: &[f32], tol: f32, what: &str) {
+        assert_eq!(a.len(), b.len(), "{what}");
+        let scale = b.iter().fold(0.0f32, |m, x| m.max(x.abs())).max(1e-6);
+        for (i, (x, y)) in a.iter().zip(b).enumerate() {
+            assert!(
+                (x - y).abs() <= tol * scale,
+                "{what}[{i}]: {x} vs {y} (scale {scale})"
+            );
+        }
+    }
+
+    /// The dfdx-tape critic loss gradient.
+    fn dfdx_critic_grads(sac: &Sac, batch: &Batch, y: &[f32]) -> Vec<f32> {
+        let dev = Cpu::default();
+        let net = TrainableMlp::new(sac.critics.net.clone(), &dev).unwrap();
+        let b = batch.len;
+        let tk = y.len() / b;
+        let mut rows = Vec::new();
+        Sac::critic_rows(&batch.u, &batch.input, b, &mut rows);
+        let w = rows.len() / b;
+        let x: Mat = dev.tensor_from_vec(rows, (b, w));
+        let q = net
+            .forward(x.traced(Gradients::leaky()), GradMode::Params)
+            .unwrap();
+        let yt: Mat = dev.tensor_from_vec(y.to_vec(), (b, tk));
+        let loss = (q - yt).square().mean() * (tk as f32);
+        let mut grads = loss.backward();
+        net.params()
+            .iter()
+            .flat_map(|p| grads.get_or_alloc_mut(p).unwrap().to_vec())
+            .collect()
+    }
+
+    /// The dfdx-tape actor loss gradient (the pre-rewrite implementation) for noise `xi`.
+    fn dfdx_actor_grads(sac: &Sac, batch: &Batch, xi: &[f32]) -> (Vec<f32>, Vec<f32>) {
+        let dev = Cpu::default();
+        let actor_net = TrainableMlp::new((*sac.actor.net).clone(), &dev).unwrap();
+        let critic = TrainableMlp::new(sac.critics.net.clone(), &dev).unwrap();
+        let (b, m, k, t) = (batch.len, sac.act_dim, sac.spec.len(), sac.twins);
+        let d = sac.obs_dim + m;
+        let x: Mat = dev.tensor_from_vec(batch.input.clone(), (b, d));
+        let out = actor_net
+            .forward(x.clone().traced(Gradients::leaky()), GradMode::Params)
+            .unwrap();
+        let (out, tape) = out.split_tape();
+        let mean = out.clone().put_tape(tape).slice((.., 0..m));
+        let z = out.retaped::<Ot>().slice((.., m..2 * m));
+        let (lo, hi) = (sac.cfg.log_std_min, sac.cfg.log_std_max);
+        let log_std = (z.tanh() + 1.0) * (0.5 * (hi - lo)) + lo;
+        let (log_std, tape) = log_std.split_tape();
+        let std = log_std.clone().put_tape(tape).exp();
+        let log_std = log_std.retaped::<Ot>();
+        let c0: Vec<f32> = xi
+            .iter()
+            .map(|xi| -0.5 * xi * xi - HALF_LN_2PI - 2.0 * std::f32::consts::LN_2)
+            .collect();
+        let xit: Mat = dev.tensor_from_vec(xi.to_vec(), (b, m));
+        let c0: Mat = dev.tensor_from_vec(c0, (b, m));
+        let pre = mean + std * xit;
+        let (pre, tape) = pre.split_tape();
+        let u = pre.clone().put_tape(tape).tanh();
+        let z2 = pre.retaped::<Ot>() * (-2.0);
+        let (z2, tape) = z2.split_tape();
+        let z2_lin = z2.clone().put_tape(tape);
+        let softplus =
+            z2.retaped::<Ot>().relu() + (z2.retaped::<Ot>().abs().negate().exp() + 1.0).ln();
+        let elem = softplus * 2.0 - log_std - z2_lin + c0;
+        let logp = elem.sum::<(usize,), Axis<1>>();
+        let logp_v = logp.as_vec();
+        let xu = (u, x).concat_along(Axis::<1>);
+        let q = critic.forward(xu, GradMode::Input(0..m)).unwrap();
+        let qmin = if t == 1 {
+            q
+        } else {
+            let (q, tape) = q.split_tape();
+            let mut acc = q.clone().put_tape(tape).slice((.., 0..k));
+            for tt in 1..t {
+                let next = q.retaped::<Ot>().slice((.., tt * k..(tt + 1) * k));
+                acc = acc.minimum(next);
+            }
+            acc
+        };
+        let wt: Tensor<(usize,), f32, Cpu> = dev.tensor_from_vec(sac.weights.clone(), (k,));
+        let wb = wt.broadcast_like::<_, Axis<0>>(&(b, k));
+        let qw = (qmin * wb).sum::<(usize,), Axis<1>>();
+        let loss = (logp * sac.alpha - qw).mean();
+        let mut grads = loss.backward();
+        let g = actor_net
+            .params()
+            .iter()
+            .flat_map(|p| grads.get_or_alloc_mut(p).unwrap().to_vec())
+            .collect();
+        (g, logp_v)
+    }
+
+    fn check(cfg: SacConfig, spec: RewardSpec) {
+        let (obs, m, b) = (5usize, 3usize, 16usize);
+        let mut sac = Sac::new(cfg, obs, m, spec.clone()).unwrap();
+        let mut rng = SeededRng::seed_from_u64(11);
+        let k = spec.len();
+        let mut fill = |n: usize, lo: f32, hi: f32| -> Vec<f32> {
+            (0..n).map(|_| rng.gen_range(lo..hi)).collect()
+        };
+        let batch = Batch {
+            len: b,
+            input: fill(b * (obs + m), -1.0, 1.0),
+            u: fill(b * m, -0.99, 0.99),
+            reward: fill(b * k, -1.0, 0.0),
+            next_input: fill(b * (obs + m), -1.0, 1.0),
+            not_done: vec![1.0; b],
+        };
+        // Move off the initial weights (larger actor outputs) before checking.
+        for _ in 0..30 {
+            sac.update(&batch).unwrap();
+        }
+        let rng0 = sac.rng.clone();
+        sac.targets(&batch).unwrap();
+        let y = sac.s.y.clone();
+        sac.critic_grads(&batch).unwrap();
+        let want = dfdx_critic_grads(&sac, &batch, &y);
+        rel_close(&sac.s.critic_grads, &want, 1e-4, "critic gradient");
+        sac.actor_grads(&batch).unwrap();
+        let xi = sac.s.xi.clone();
+        let (want, logp) = dfdx_actor_grads(&sac, &batch, &xi);
+        rel_close(&sac.s.logp, &logp, 1e-5, "log pi");
+        rel_close(&sac.s.actor_grads, &want, 1e-4, "actor gradient");
+        sac.rng = rng0;
+    }
+
+    #[test]
+    fn hand_written_gradients_match_dfdx_tape() {
+        let small = SacConfig {
+            actor_hidden: vec![16, 12],
+            critic_hidden: vec![12, 16],
+            lr_actor: 3e-3,
+            lr_critic: 3e-3,
+            init_alpha: 0.2,
+            seed: 4,
+            ..Default::default()
+        };
+        let two = RewardSpec::new([("a", 1.0), ("b", 3.0)]).unwrap();
+        check(small.clone(), two.clone());
+        check(
+            SacConfig {
+                gamma: 0.9,
+                twin_critics: Some(true),
+                ..small.clone()
+            },
+            two,
+        );
+        check(small, RewardSpec::single());
     }
 }
