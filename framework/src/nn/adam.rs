@@ -1,5 +1,6 @@
 //! Adam on a contiguous parameter slab, with dfdx's Adam kernel's element formula.
 
+use super::kernels::multiversion;
 use super::NnError;
 
 /// Adam (`β = (0.9, 0.999)`, `ε = 1e-8`, no weight decay) with learning rate `lr`:
@@ -80,10 +81,31 @@ impl Adam {
         let lr = self.lr as f32;
         let c1 = (1.0 - b1.powi(self.t)).recip();
         let c2 = (1.0 - b2.powi(self.t)).recip();
+        adam_kernel(
+            params,
+            grads,
+            &mut self.m1,
+            &mut self.m2,
+            [b1, b2, c1, c2, lr, eps],
+        );
+        Ok(())
+    }
+}
+
+multiversion! {
+    /// The element update, in the order of dfdx's kernel.
+    fn adam_kernel(
+        params: &mut [f32],
+        grads: &[f32],
+        m1: &mut [f32],
+        m2: &mut [f32],
+        k: [f32; 6],
+    ) {
+        let [b1, b2, c1, c2, lr, eps] = k;
         for ((p, g), (m, v)) in params
             .iter_mut()
             .zip(grads)
-            .zip(self.m1.iter_mut().zip(self.m2.iter_mut()))
+            .zip(m1.iter_mut().zip(m2.iter_mut()))
         {
             let g = *g;
             *m = *m * b1 + g * (1.0 - b1);
@@ -92,7 +114,6 @@ impl Adam {
             let v_hat = *v * c2;
             *p -= lr * m_hat / (v_hat.sqrt() + eps);
         }
-        Ok(())
     }
 }
 

@@ -114,31 +114,57 @@ pub(crate) fn gemm<'a, 'b>(
     }
 }
 
-/// `y ← σ(y + b)` for every row of `y` (`rows × b.len()`, contiguous), `σ` = ReLU when
-/// `relu`, identity otherwise: bias and activation in one pass.
-#[inline]
-pub(crate) fn bias_act(y: &mut [f32], b: &[f32], relu: bool) {
-    if relu {
-        for row in y.chunks_exact_mut(b.len()) {
-            for (x, bi) in row.iter_mut().zip(b) {
-                *x = (*x + bi).max(0.0);
+/// Defines `pub(crate) fn $name` twice from one body: compiled for AVX-512F (chosen at run
+/// time when the CPU has it) and for the crate's baseline target. Only element-wise
+/// loops use it: IEEE `+ − × ÷ √` round the same in every vector width (and nothing is
+/// contracted into FMAs), so both versions give bit-identical results.
+macro_rules! multiversion {
+    ($(#[$m:meta])* fn $name:ident($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)? $body:block) => {
+        $(#[$m])*
+        #[inline]
+        pub(crate) fn $name($($arg: $ty),*) $(-> $ret)? {
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx512f")]
+                unsafe fn wide($($arg: $ty),*) $(-> $ret)? $body
+                if std::arch::is_x86_feature_detected!("avx512f") {
+                    // SAFETY: the CPU supports AVX-512F, checked just above.
+                    return unsafe { wide($($arg),*) };
+                }
             }
+            $body
         }
-    } else {
-        for row in y.chunks_exact_mut(b.len()) {
-            for (x, bi) in row.iter_mut().zip(b) {
-                *x += bi;
+    };
+}
+pub(crate) use multiversion;
+
+multiversion! {
+    /// `y ← σ(y + b)` for every row of `y` (`rows × b.len()`, contiguous), `σ` = ReLU when
+    /// `relu`, identity otherwise: bias and activation in one pass.
+    fn bias_act(y: &mut [f32], b: &[f32], relu: bool) {
+        if relu {
+            for row in y.chunks_exact_mut(b.len()) {
+                for (x, bi) in row.iter_mut().zip(b) {
+                    *x = (*x + bi).max(0.0);
+                }
+            }
+        } else {
+            for row in y.chunks_exact_mut(b.len()) {
+                for (x, bi) in row.iter_mut().zip(b) {
+                    *x += bi;
+                }
             }
         }
     }
 }
 
-/// `db ← db + Σ_rows dz`.
-#[inline]
-pub(crate) fn add_col_sums(db: &mut [f32], dz: &[f32]) {
-    for row in dz.chunks_exact(db.len()) {
-        for (d, g) in db.iter_mut().zip(row) {
-            *d += g;
+multiversion! {
+    /// `db ← db + Σ_rows dz`.
+    fn add_col_sums(db: &mut [f32], dz: &[f32]) {
+        for row in dz.chunks_exact(db.len()) {
+            for (d, g) in db.iter_mut().zip(row) {
+                *d += g;
+            }
         }
     }
 }
@@ -150,12 +176,31 @@ pub(crate) fn col_sums(db: &mut [f32], dz: &[f32]) {
     add_col_sums(db, dz);
 }
 
-/// ReLU backward on the post-activation `a`: `g ← g · 1[a > 0]`.
-#[inline]
-pub(crate) fn relu_backward(g: &mut [f32], a: &[f32]) {
-    // Branchless select: activation signs are random, so a branch mispredicts half the time.
-    for (gi, ai) in g.iter_mut().zip(a) {
-        *gi = if *ai > 0.0 { *gi } else { 0.0 };
+multiversion! {
+    /// ReLU backward on the post-activation `a`: `g ← g · 1[a > 0]`.
+    fn relu_backward(g: &mut [f32], a: &[f32]) {
+        // Branchless select: activation signs are random, so a branch mispredicts half
+        // the time.
+        for (gi, ai) in g.iter_mut().zip(a) {
+            *gi = if *ai > 0.0 { *gi } else { 0.0 };
+        }
+    }
+}
+
+multiversion! {
+    /// Whether every value is finite (one vectorised pass, no early exit inside a block).
+    fn all_finite(v: &[f32]) -> bool {
+        v.chunks(1024)
+            .all(|c| c.iter().fold(true, |ok, x| ok & x.is_finite()))
+    }
+}
+
+multiversion! {
+    /// `x ← x + τ (y − x)`.
+    fn polyak(x: &mut [f32], y: &[f32], tau: f32) {
+        for (x, y) in x.iter_mut().zip(y) {
+            *x += tau * (y - *x);
+        }
     }
 }
 

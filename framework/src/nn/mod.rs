@@ -60,7 +60,4 @@ impl From<dfdx::tensor::CpuError> for NnError {
     }
 }
 
-/// Whether every value is finite.
-pub(crate) fn all_finite(v: &[f32]) -> bool {
-    v.iter().all(|x| x.is_finite())
-}
+pub(crate) use kernels::all_finite;

@@ -159,9 +159,7 @@ impl MlpWeights {
         if src.shape != self.shape {
             return Err(NnError::Shape("polyak: shapes differ".into()));
         }
-        for (x, y) in self.data.iter_mut().zip(&src.data) {
-            *x += tau * (y - *x);
-        }
+        super::kernels::polyak(&mut self.data, &src.data, tau);
         Ok(())
     }
 
