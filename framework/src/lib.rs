@@ -31,7 +31,8 @@
 //! With `γ = 0` critics regress the immediate reward components (no target networks);
 //! with `γ > 0` targets bootstrap through Polyak-averaged target networks.
 //!
-//! Networks are runtime-shaped dfdx 0.13 tensors ([`nn`]); the training loop is
+//! Networks are runtime-shaped MLP ensembles with a hand-written training pass, checked
+//! against the same ensembles on dfdx 0.13's tape ([`nn`]); the training loop is
 //! [`train`]; toy environments with known optima are in [`toy`].
 
 pub mod buffer;

@@ -1,4 +1,5 @@
-//! Soft actor-critic with `K` reward-component critics, on dfdx (f32, CPU).
+//! Soft actor-critic with `K` reward-component critics (f32, CPU; hand-written update,
+//! checked against dfdx's tape).
 //!
 //! Critics `Q_{k,j}(x, u)`, `x = (s, a_b)`, `k = 1..K`, `j = 1..T` (`T = 2` twins for
 //! clipped double-Q) regress
