@@ -386,7 +386,7 @@ where
             .map_err(|source| TrainError::Residual { step, source })?;
 
         let mut test_reward = None;
-        if self.cfg.test_every > 0 && step % self.cfg.test_every == 0 {
+        if self.cfg.test_every > 0 && step.is_multiple_of(self.cfg.test_every) {
             actor
                 .mode(&self.input, &mut self.u_test)
                 .map_err(|source| TrainError::Actor { step, source })?;

@@ -178,7 +178,7 @@ impl Profile {
             profile.gen.push(gen);
         }
         let rows = profile.load.len();
-        if rows == 0 || rows % STEPS_PER_DAY != 0 {
+        if rows == 0 || !rows.is_multiple_of(STEPS_PER_DAY) {
             return Err(ProfileError::PartialDay {
                 file: file.to_string(),
                 rows,

@@ -20,7 +20,6 @@ use crate::learner::{LearnError, Learner, UpdateStats};
 use crate::nn::{all_finite, Adam, MlpShape, MlpWeights, TrainWorkspace, Workspace};
 use crate::residual::PersistActor;
 use crate::SeededRng;
-use dfdx::prelude::*;
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
 use std::path::Path;
