@@ -68,7 +68,9 @@ impl ActionTable {
         let mut rows = Vec::with_capacity(n_steps);
         for t in first_step..first_step + n_steps {
             let scenario = draw_scenario(profile, scenario_cfg, seed, t, n_bus, n_ib_er);
-            let out = policy.act_and_evaluate(&scenario)?;
+            let out = policy
+                .act_and_evaluate(&scenario)
+                .map_err(|e| e.at_step(t))?;
             rows.push(TableRow {
                 step: t,
                 q_mvar: out.solution.q_mvar.clone(),
@@ -150,7 +152,12 @@ impl BasePolicy for ModelBase {
             .and_then(|t| t.lookup(current.seed, current.step));
         let q = match cached {
             Some(q) => q.to_vec(),
-            None => self.policy.act(&current.scenario)?.q_mvar,
+            None => {
+                self.policy
+                    .act(&current.scenario)
+                    .map_err(|e| e.at_step(current.step))?
+                    .q_mvar
+            }
         };
         for (o, q) in out.iter_mut().zip(&q) {
             *o = *q as f32;

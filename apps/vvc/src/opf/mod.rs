@@ -82,6 +82,31 @@ pub enum OpfError {
     /// The AC power flow of an evaluation did not converge.
     #[error("AC power flow failed: {0}")]
     PowerFlow(PfError),
+    /// A failure while planning one step of a profile: which step, day and slot.
+    #[error("profile step {step} (day {day}, slot {slot} of 96): {source}")]
+    AtStep {
+        /// Absolute profile step.
+        step: usize,
+        /// Day of the profile (0-based).
+        day: usize,
+        /// 15-minute slot of the day (0-based).
+        slot: usize,
+        /// What failed.
+        source: Box<OpfError>,
+    },
+}
+
+impl OpfError {
+    /// This error, located at absolute profile step `step`.
+    pub fn at_step(self, step: usize) -> OpfError {
+        use crate::profile::STEPS_PER_DAY;
+        OpfError::AtStep {
+            step,
+            day: step / STEPS_PER_DAY,
+            slot: step % STEPS_PER_DAY,
+            source: Box::new(self),
+        }
+    }
 }
 
 impl From<NetworkError> for OpfError {
