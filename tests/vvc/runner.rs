@@ -113,6 +113,25 @@ fn every_method_runs_and_rdrl_starts_at_its_base() {
         assert!(md.contains(&format!("| {label} |")), "report lists {label}");
     }
     assert!(files.figures.len() >= 5);
+    // 2-day runs are not the paper's 300: its reductions are not printed beside them.
+    assert!(md.contains("not comparable"), "{md}");
+    for label in ["rdrl-l0.5", "brdrl-l0.5-0.2"] {
+        let row = md
+            .lines()
+            .find(|l| l.starts_with(&format!("| {label} |")))
+            .unwrap();
+        let paper_column = row.split('|').nth(8).unwrap().trim();
+        assert_eq!(paper_column, "–", "{row}");
+    }
+    // A days.csv that lost its rows is an error naming the file, not NaN rows.
+    let days_csv = dir.join("case33bw-drl-s7-d2/days.csv");
+    let header = std::fs::read_to_string(&days_csv).unwrap();
+    std::fs::write(&days_csv, header.lines().next().unwrap()).unwrap();
+    let err = write_report(&dir).unwrap_err().to_string();
+    assert!(
+        err.contains("case33bw-drl-s7-d2/days.csv") && err.contains("0 day rows"),
+        "{err}"
+    );
     std::fs::remove_dir_all(dir).unwrap();
 }
 
@@ -167,6 +186,19 @@ fn same_seed_same_results_and_resume_after_interruption() {
     other.sac.lr_actor = 1e-3;
     assert!(matches!(run(&other, &ctx), Err(RunError::Conflict { .. })));
     assert_eq!(std::fs::read(run_dir.join("steps.csv")).unwrap(), steps);
+
+    // A stored stage whose action box was edited is refused by the boost that loads it.
+    let stage = run_dir.join("stage.safetensors");
+    let mut ckpt = rdrl::Checkpoint::read(&stage).unwrap();
+    let hi: Vec<f32> = ckpt.meta("stage.hi").unwrap();
+    ckpt.set_meta("stage.hi", &vec![20.0f32; hi.len()]).unwrap();
+    ckpt.write(&stage).unwrap();
+    let boost = small(Method::Brdrl {
+        lambda1: 0.5,
+        lambda2: 0.2,
+    });
+    let err = run(&boost, &ctx).unwrap_err().to_string();
+    assert!(err.contains("action box"), "{err}");
     std::fs::remove_dir_all(dir).unwrap();
 }
 
