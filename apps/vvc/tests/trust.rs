@@ -326,3 +326,87 @@ fn a_run_killed_during_learning_resumes_byte_identical() {
     );
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+#[test]
+fn out_of_range_runs_are_refused_naming_the_field() {
+    let dir = temp_dir("ranges");
+    let out = dir.join("runs");
+    let out = out.to_str().unwrap();
+    let refused = |args: &[&str], needle: &str| {
+        let o = vvc(args);
+        let msg = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {msg}");
+        assert!(
+            !msg.contains("panicked") && msg.contains(needle),
+            "{args:?}: {msg}"
+        );
+    };
+    refused(
+        &["train", "--method", "mbo", "--days", "402", "--out", out],
+        "outside the profile's 401 days",
+    );
+    refused(
+        &[
+            "train",
+            "--method",
+            "drl",
+            "--days",
+            "18446744073709551615",
+            "--out",
+            out,
+        ],
+        "env.days",
+    );
+    refused(
+        &[
+            "train",
+            "--method",
+            "mbo",
+            "--days",
+            "192153584101141163",
+            "--out",
+            out,
+        ],
+        "env.days",
+    );
+    refused(&["reproduce", "--jobs", "0", "--out", out], "--jobs");
+    refused(
+        &[
+            "train",
+            "--method",
+            "mbo",
+            "--checkpoint-every",
+            "-1",
+            "--out",
+            out,
+        ],
+        "--checkpoint-every",
+    );
+    let config = |name: &str, extra: &str| {
+        write(
+            &dir.join(name),
+            &format!("case = \"case33bw\"\nseed = 0\nmethod = {{ kind = \"drl\" }}\n[env]\ndays = 2\n{extra}"),
+        )
+    };
+    let c = config("test_every.toml", "[train]\ntest_every = 0\n");
+    refused(&["train", "--config", &c, "--out", out], "test_every");
+    let c = config("wide.toml", "[sac]\nactor_hidden = [4000000000000000000]\n");
+    refused(&["train", "--config", &c, "--out", out], "actor_hidden");
+    let c = config("first_day.toml", "first_day = 18446744073709551615\n");
+    refused(&["train", "--config", &c, "--out", out], "first_day");
+    let c = config("plain.toml", "");
+    refused(
+        &["train", "--config", &c, "--days", "3", "--out", out],
+        "--days",
+    );
+    refused(
+        &["train", "--config", &c, "--profile", "x.csv", "--out", out],
+        "--profile",
+    );
+    assert!(!dir
+        .join("runs")
+        .join("case33bw-drl-s0-d2")
+        .join("summary.json")
+        .exists());
+    std::fs::remove_dir_all(dir).unwrap();
+}

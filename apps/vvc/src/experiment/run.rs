@@ -319,20 +319,19 @@ fn load_setup(cfg: &RunConfig) -> Result<Setup, String> {
     let mut resolved = cfg.clone();
     resolved.provenance = None;
     let days = cfg.env.days;
-    let end = cfg
+    let in_profile = cfg
         .env
         .first_day
         .checked_add(days)
-        .filter(|&end| end <= profile.n_days())
-        .ok_or_else(|| {
-            format!(
-                "days {}..{}+{days} are outside the profile's {} days",
-                cfg.env.first_day,
-                cfg.env.first_day,
-                profile.n_days()
-            )
-        })?;
-    debug_assert!(end >= days);
+        .is_some_and(|end| end <= profile.n_days());
+    if !in_profile {
+        return Err(format!(
+            "days {}..{}+{days} are outside the profile's {} days",
+            cfg.env.first_day,
+            cfg.env.first_day,
+            profile.n_days()
+        ));
+    }
     resolved.train.total_steps = (days * STEPS_PER_DAY) as u64;
     resolved.train.seed = cfg.seed;
     resolved.sac.seed = cfg.seed;

@@ -53,7 +53,7 @@ pub struct Args {
     out: PathBuf,
     /// Minimum wall time between two checkpoints of a learning run, seconds (written at
     /// day boundaries; 0 = every simulated day). A rerun of the same command resumes.
-    #[arg(long, default_value_t = 60.0)]
+    #[arg(long, default_value_t = 60.0, allow_negative_numbers = true)]
     checkpoint_every: f64,
 }
 
