@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 
 use super::io::{write_json, FileLock, IoError};
-use super::provenance::{hash_json, hash_network, hash_profile, FORMAT_VERSION};
+use super::provenance::{hash_json, FORMAT_VERSION};
 use crate::device::DeviceSet;
 use crate::environment::ActionTable;
 use crate::network::Network;
@@ -28,6 +28,9 @@ pub struct TableSpec<'a> {
     pub devices: &'a DeviceSet,
     /// The load/generation profile.
     pub profile: &'a Profile,
+    /// [`Network::content_hash`] of `net` and [`hash_profile`](super::provenance::hash_profile)
+    /// of `profile`, as the run's provenance already holds them.
+    pub input_hashes: (&'a str, &'a str),
     /// Scenario noise and IB-ER scale.
     pub scenario: &'a ScenarioConfig,
     /// OPF settings.
@@ -46,9 +49,9 @@ impl TableSpec<'_> {
         #[derive(Serialize)]
         struct Key<'b> {
             format: u32,
-            network: String,
+            network: &'b str,
             devices: &'b DeviceSet,
-            profile: String,
+            profile: &'b str,
             scenario: &'b ScenarioConfig,
             opf: &'b OpfConfig,
             model: &'static str,
@@ -57,9 +60,9 @@ impl TableSpec<'_> {
         }
         hash_json(&Key {
             format: FORMAT_VERSION,
-            network: hash_network(self.net),
+            network: self.input_hashes.0,
             devices: self.devices,
-            profile: hash_profile(self.profile),
+            profile: self.input_hashes.1,
             scenario: self.scenario,
             opf: self.opf,
             model: self.model_label(),

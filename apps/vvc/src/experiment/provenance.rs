@@ -20,21 +20,18 @@ pub const FORMAT_VERSION: u32 = 2;
 
 /// SHA-256 of `bytes`, hex.
 pub fn sha256_hex(bytes: &[u8]) -> String {
-    Sha256::digest(bytes)
-        .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect()
+    hex(&Sha256::digest(bytes))
+}
+
+/// Lower-case hex of a digest.
+fn hex(digest: &[u8]) -> String {
+    digest.iter().map(|b| format!("{b:02x}")).collect()
 }
 
 /// SHA-256 of a value's JSON form (struct fields in declaration order; floats in their
 /// shortest round-trip form, so equal numbers give equal text).
 pub fn hash_json<T: Serialize + ?Sized>(value: &T) -> String {
     sha256_hex(&serde_json::to_vec(value).unwrap_or_default())
-}
-
-/// Hash of the network's numbers ([`Network::content_hash`]).
-pub fn hash_network(net: &Network) -> String {
-    net.content_hash()
 }
 
 /// Hash of the profile's load and generation levels (exact bits).
@@ -46,7 +43,7 @@ pub fn hash_profile(profile: &Profile) -> String {
             h.update(x.to_bits().to_le_bytes());
         }
     }
-    h.finalize().iter().map(|b| format!("{b:02x}")).collect()
+    hex(&h.finalize())
 }
 
 /// What produced a result: recorded in `config.toml` and `summary.json`.
@@ -57,7 +54,7 @@ pub struct Provenance {
     pub vvc_version: String,
     /// [`FORMAT_VERSION`].
     pub format: u32,
-    /// [`hash_network`] of the accurate network.
+    /// [`Network::content_hash`] of the accurate network.
     pub network: String,
     /// Hash of the device set.
     pub devices: String,
@@ -70,7 +67,7 @@ pub struct Provenance {
 impl Provenance {
     /// The provenance of a resolved configuration (`config_json` without paths).
     pub fn new(net: &Network, devices: &[Device], profile: &Profile, config_json: &str) -> Self {
-        let network = hash_network(net);
+        let network = net.content_hash();
         let devices = hash_json(devices);
         let profile = hash_profile(profile);
         let run_key = hash_json(&(FORMAT_VERSION, &network, &devices, &profile, config_json));

@@ -393,6 +393,7 @@ fn action_table(
         net: &setup.net,
         devices: &setup.devices,
         profile: &setup.profile,
+        input_hashes: (&setup.provenance.network, &setup.provenance.profile),
         scenario: cfg.env.scenario.as_ref().expect("resolved"),
         opf: &cfg.opf,
         model,
