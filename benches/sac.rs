@@ -61,7 +61,7 @@ fn sac_update(c: &mut Criterion) {
     ] {
         let cfg = SacConfig {
             threads,
-            ..Default::default()
+            ..SacConfig::rdrl_paper()
         };
         let mut sac = Sac::new(cfg, OBS, ACT, spec()).expect("sac");
         g.bench_function(name, |bch| bch.iter(|| sac.update(&batch).expect("update")));
@@ -115,7 +115,7 @@ fn sac_learning_step(c: &mut Criterion) {
             .expect("push");
     }
     let input = v(OBS + ACT, -1.0, 1.0);
-    let mut sac = Sac::new(SacConfig::default(), OBS, ACT, spec()).expect("sac");
+    let mut sac = Sac::new(SacConfig::rdrl_paper(), OBS, ACT, spec()).expect("sac");
     let mut rng = StdRng::seed_from_u64(2);
     let mut batch = Batch::default();
     let (mut u, mut u_test) = (vec![0.0f32; ACT], vec![0.0f32; ACT]);

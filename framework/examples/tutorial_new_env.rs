@@ -3,7 +3,7 @@
 
 // ANCHOR: env
 use rand::{rngs::StdRng, Rng, SeedableRng};
-use rdrl::{BasePolicy, BoxSpace, Environment, EpisodeStatus, RewardSpec, Step};
+use rdrl::{BaseInput, BasePolicy, BoxSpace, Environment, EpisodeStatus, RewardSpec, Step};
 
 /// One-step heating task: choose heater power `p ∈ [0, 2]` for outside temperature
 /// `t_out`; room temperature `t = t_out + 8 p`; rewards `comfort = −(t − 21)²/10` and
@@ -69,8 +69,8 @@ impl BasePolicy for RuleOfThumb {
     fn action_dim(&self) -> usize {
         1
     }
-    fn base_action(&mut self, obs: &[f32], out: &mut [f32]) -> Result<(), Self::Error> {
-        out[0] = ((21.0 - 10.0 * obs[0]) / 10.0).clamp(0.0, 2.0);
+    fn base_action(&mut self, input: &BaseInput<'_>, out: &mut [f32]) -> Result<(), Self::Error> {
+        out[0] = ((21.0 - 10.0 * input.obs[0]) / 10.0).clamp(0.0, 2.0);
         Ok(())
     }
 }
@@ -80,6 +80,7 @@ impl BasePolicy for RuleOfThumb {
 fn main() -> anyhow::Result<()> {
     let mut env = Heating::new()?;
     let map = rdrl::ResidualMap::new(env.action_space().clone(), 0.3)?; // δ = 0.3 · (2 − 0)/2
+                                                                        // A one-step task (every step is Terminated): no future to discount, γ = 0.
     let cfg = rdrl::SacConfig {
         actor_hidden: vec![64, 64],
         critic_hidden: vec![64, 64],
@@ -87,14 +88,15 @@ fn main() -> anyhow::Result<()> {
         lr_critic: 1e-3,
         lr_alpha: 1e-3,
         init_alpha: 0.05,
+        gamma: 0.0,
         ..Default::default()
     };
-    let mut sac = rdrl::Sac::new(cfg, 1, 1, env.reward_spec().clone())?;
+    let mut sac = rdrl::Sac::for_env(&env, cfg)?;
     let train = rdrl::TrainConfig {
         total_steps: 2000,
         learning_starts: 256,
-        updates_per_step: 1,
         batch_size: 64,
+        test_every: 1, // the deterministic action's reward on every state, via `evaluate`
         ..Default::default()
     };
     let mut metrics = rdrl::MemoryMetrics::default();
@@ -109,7 +111,7 @@ fn main() -> anyhow::Result<()> {
     let first = metrics.mean_test_total(0, 200).unwrap_or(f64::NAN);
     let last = metrics.mean_test_total(1800, 2000).unwrap_or(f64::NAN);
     println!("test reward: base policy {first:.4}, residual stage {last:.4}");
-    let stage = rdrl::Residual::new(RuleOfThumb, rdrl::Learner::actor(&sac).clone(), map)?;
+    let stage = rdrl::Learner::policy(&sac, RuleOfThumb, map)?;
     stage.save(std::env::temp_dir().join("heating_stage.safetensors"))?;
     Ok(())
 }

@@ -4,6 +4,7 @@
 use crate::checkpoint::{Checkpoint, CheckpointError};
 use crate::space::BoxSpace;
 use serde::{Deserialize, Serialize};
+use std::any::Any;
 
 /// One named reward component `r_k` and its weight `w_k` in `r = Σ_k w_k r_k`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -42,9 +43,34 @@ pub enum RewardSpecError {
 }
 
 /// The `K` reward components of an environment, with weights `w_k > 0`.
+///
+/// Deserialising validates like [`RewardSpec::new`].
+///
+/// ```
+/// use rdrl::RewardSpec;
+/// let spec = RewardSpec::new([("loss", 1.0), ("violation", 50.0)])?;
+/// assert_eq!(spec.weighted(&[-0.1, -0.002])?, -0.2);
+/// assert!(serde_json::from_str::<RewardSpec>(r#"{"components":[]}"#).is_err());
+/// # Ok::<(), rdrl::RewardSpecError>(())
+/// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "RawRewardSpec")]
 pub struct RewardSpec {
     components: Vec<RewardComponent>,
+}
+
+/// The serialised form of a [`RewardSpec`], validated on the way in.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawRewardSpec {
+    components: Vec<RewardComponent>,
+}
+
+impl TryFrom<RawRewardSpec> for RewardSpec {
+    type Error = RewardSpecError;
+    fn try_from(raw: RawRewardSpec) -> Result<Self, RewardSpecError> {
+        RewardSpec::new(raw.components.into_iter().map(|c| (c.name, c.weight)))
+    }
 }
 
 impl RewardSpec {
@@ -152,12 +178,22 @@ pub struct Step {
     pub status: EpisodeStatus,
 }
 
-/// A (possibly one-step) control task with a box action space and `K` reward components.
+/// A control task with a box action space and `K` reward components: one-step
+/// (every step `Terminated`) or episodic.
 ///
-/// Contract: `reset` and `step` return observations of length [`observation_dim`](Self::observation_dim);
-/// `step` expects an action inside [`action_space`](Self::action_space) (the caller clips)
-/// and returns `K = reward_spec().len()` components. The same seed must give the same
-/// trajectory for the same actions.
+/// Contract:
+/// - `reset` and `step` return observations of length [`observation_dim`](Self::observation_dim);
+///   `step` expects an action inside [`action_bounds`](Self::action_bounds) (the caller clips)
+///   and returns `K = reward_spec().len()` components. The same seed must give the same
+///   trajectory for the same actions.
+/// - An episode ends with [`EpisodeStatus::Terminated`] (a terminal state: no value after
+///   it, targets do not bootstrap) or [`EpisodeStatus::Truncated`] (a time limit: the state
+///   is not terminal, so targets with `γ > 0` bootstrap from `Step::obs`). Either way
+///   `Step::obs` is the *final* observation of the episode, and the [`Trainer`](crate::Trainer)
+///   then calls `reset(None)`, which must start the next episode from the environment's
+///   own generator (no reseeding).
+/// - [`context`](Self::context) and [`action_bounds`](Self::action_bounds) describe the
+///   *current* state (after the last `reset` or `step`).
 pub trait Environment {
     /// The environment's own error type.
     type Error: std::error::Error + Send + Sync + 'static;
@@ -165,8 +201,23 @@ pub trait Environment {
     /// Observation length `n`.
     fn observation_dim(&self) -> usize;
 
-    /// The action box `[lo, hi]`.
+    /// The action box `[lo, hi]`: the widest actions ever allowed. A residual stage's
+    /// scale `δ = λ (hi − lo) / 2` is measured on it.
     fn action_space(&self) -> &BoxSpace;
+
+    /// The bounds of the current state, a box inside [`action_space`](Self::action_space)
+    /// (state of charge, ramp limits, a capability curve at today's voltage). Training
+    /// and evaluation clip executed actions to them. Default: the whole action space.
+    fn action_bounds(&self) -> &BoxSpace {
+        self.action_space()
+    }
+
+    /// What a base policy may know about the current state beyond the observation (a
+    /// forecast, a measured scenario, the time), read by the base through
+    /// [`BaseInput::context`](crate::BaseInput::context). Default: `()`, nothing.
+    fn context(&self) -> &dyn Any {
+        &()
+    }
 
     /// The named reward components and their weights.
     fn reward_spec(&self) -> &RewardSpec;
@@ -179,9 +230,10 @@ pub trait Environment {
     fn step(&mut self, action: &[f32]) -> Result<Step, Self::Error>;
 
     /// The reward components `action` would earn in the *current* state, without
-    /// advancing or otherwise changing the environment (the paper's test reward on the
-    /// training state). `Ok(None)` means the environment cannot do this (the default),
-    /// and the training loop then skips testing.
+    /// advancing the environment (the paper's test reward on the training state): what
+    /// `reset`/`step` return next must not depend on it beyond the last bits of a
+    /// solver's warm start. `Ok(None)` means the environment cannot do this (the
+    /// default), and the training loop then skips testing.
     fn evaluate(&mut self, action: &[f32]) -> Result<Option<Vec<f64>>, Self::Error> {
         let _ = action;
         Ok(None)

@@ -4,8 +4,10 @@ use crate::buffer::Batch;
 use crate::checkpoint::{Checkpoint, CheckpointError};
 use crate::critic::CriticSet;
 use crate::nn::NnError;
-use crate::residual::ResidualActor;
+use crate::policy::{BasePolicy, ConstantBase};
+use crate::residual::{Residual, ResidualActor, ResidualError, ResidualMap};
 use crate::sac::ConfigError;
+use crate::space::BoxSpace;
 
 /// Errors of a learner update.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -49,6 +51,37 @@ pub trait Learner {
 
     /// The current critics.
     fn critics(&self) -> &Self::Critics;
+
+    /// The trained stage as a deterministic policy on `base`:
+    /// `a_e = clip(π_b + δ ⊙ tanh(μ_θ(s, a_b)))` with the actor as it is now (a copy, so
+    /// training can go on). [`Residual::into_stochastic`] gives the stochastic one.
+    fn policy<B: BasePolicy>(
+        &self,
+        base: B,
+        map: ResidualMap,
+    ) -> Result<Residual<B, Self::Actor>, ResidualError>
+    where
+        Self: Sized,
+        Self::Actor: Clone,
+    {
+        Residual::new(base, self.actor().clone(), map)
+    }
+
+    /// The deterministic policy of plain DRL trained with [`ConstantBase::center`] and
+    /// [`ResidualMap::full`] on `space`: `a = centre + half width ⊙ tanh(μ_θ(s, centre))`.
+    fn plain_policy(
+        &self,
+        space: &BoxSpace,
+    ) -> Result<Residual<ConstantBase, Self::Actor>, ResidualError>
+    where
+        Self: Sized,
+        Self::Actor: Clone,
+    {
+        self.policy(
+            ConstantBase::center(space),
+            ResidualMap::full(space.clone()),
+        )
+    }
 
     /// Whether targets bootstrap (`γ > 0`), so batches need `(s', a_b')`.
     fn bootstraps(&self) -> bool;

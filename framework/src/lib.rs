@@ -3,6 +3,33 @@
 //! A generic framework for learning a *residual* policy on top of a deterministic base
 //! policy, free of any application (power-system) code.
 //!
+//! ## Which trait do I implement?
+//!
+//! | you have | implement / use |
+//! |---|---|
+//! | a task (simulator, one-step or episodic) | [`Environment`]: `observation_dim`, `action_space`, `reward_spec`, `reset`, `step`; optionally `evaluate` (test reward on the same state), `context` (what a base may know beyond the observation), `action_bounds` (per-state bounds), `save_state`/`load_state` (exact resume) |
+//! | a controller, optimiser or rule to improve on | [`BasePolicy`] (`base_action(&BaseInput, out)`), or [`FnBase`] for a closure of the observation, [`ConstantBase`] for none (plain DRL), [`WithFallback`] to survive its failures |
+//! | nothing else: you want to train | [`Sac::for_env`] + [`Trainer`] (or [`train`]); the defaults are standard SAC |
+//! | a trained stage to deploy, evaluate or boost | [`Learner::policy`] / [`Learner::plain_policy`] (deterministic), [`Residual::into_stochastic`], [`evaluate_policy`] |
+//! | your own learning algorithm | [`Learner`] (its actor a [`ResidualActor`], its critics a [`CriticSet`]) |
+//! | your own logging | [`MetricsSink`] (`record` per step, `record_episode` per episode), or a callback in [`Trainer::run_with`] |
+//!
+//! ```
+//! use rdrl::toy::Pendulum;
+//! use rdrl::{evaluate_policy, ConstantBase, Environment, EvalConfig, Learner, NullMetrics};
+//! use rdrl::{ResidualMap, Sac, SacConfig, TrainConfig, Trainer};
+//!
+//! let mut env = Pendulum::new();
+//! let space = env.action_space().clone();
+//! let mut sac = Sac::for_env(&env, SacConfig { actor_hidden: vec![32], critic_hidden: vec![32], ..SacConfig::default() })?;
+//! let (mut base, map) = (ConstantBase::center(&space), ResidualMap::full(space.clone()));
+//! let cfg = TrainConfig { total_steps: 400, learning_starts: 200, ..TrainConfig::default() };
+//! Trainer::new(&mut env, &mut base, &mut sac, &map, &cfg)?.run(&mut NullMetrics)?;
+//! let report = evaluate_policy(&mut Pendulum::new(), &mut sac.plain_policy(&space)?, &EvalConfig::new(2, 200, 0))?;
+//! assert_eq!(report.lengths, vec![200, 200]);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+//!
 //! ## The residual stage
 //!
 //! Given an [`Environment`] with action box `A = [lo, hi] ⊂ ℝ^m` and a [`BasePolicy`]
@@ -50,20 +77,27 @@ pub mod space;
 pub mod toy;
 pub mod trainer;
 
-pub use buffer::{Batch, ReplayBuffer, Transition};
+pub use buffer::{Batch, BufferError, ReplayBuffer, Transition};
 pub use checkpoint::{Checkpoint, CheckpointError};
 pub use critic::CriticSet;
-pub use env::{Environment, EpisodeStatus, RewardComponent, RewardSpec, Step};
-pub use eval::{evaluate_policy, EvalReport};
+pub use env::{Environment, EpisodeStatus, RewardComponent, RewardSpec, RewardSpecError, Step};
+pub use eval::{evaluate_policy, EvalConfig, EvalError, EvalReport};
 pub use learner::{LearnError, Learner, UpdateStats};
-pub use metrics::{CsvMetrics, MemoryMetrics, MetricsSink, NullMetrics, StepRecord};
-pub use policy::{BasePolicy, ConstantBase, FnBase};
-pub use residual::{Residual, ResidualActor, ResidualError, ResidualMap, StageError};
-pub use sac::{GaussianActor, Sac, SacConfig, SacCritics};
+pub use metrics::{
+    CsvMetrics, EpisodeRecord, MemoryMetrics, MetricsError, MetricsSink, NullMetrics, StepRecord,
+};
+pub use nn::NnError;
+pub use policy::{
+    BaseDimError, BaseInput, BasePolicy, ConstantBase, ContextError, FnBase, WithFallback,
+};
+pub use residual::{
+    PersistActor, Residual, ResidualActor, ResidualError, ResidualMap, StageError, Stochastic,
+};
+pub use sac::{ConfigError, GaussianActor, Sac, SacConfig, SacCritics};
 pub use space::{BoxSpace, SpaceError};
 /// The seeded generator of every random draw in training (ChaCha12, the algorithm of
 /// `rand`'s `StdRng`, so the same seed gives the same stream); its state serialises, so a
 /// checkpoint resumes the exact stream.
 pub type SeededRng = rand_chacha::ChaCha12Rng;
 
-pub use trainer::{train, TrainConfig, TrainError, TrainSummary, Trainer};
+pub use trainer::{train, BoxError, TrainConfig, TrainError, TrainSummary, Trainer};

@@ -1,4 +1,5 @@
-//! Per-step training metrics and sinks (memory, CSV).
+//! Training metrics: one [`StepRecord`] per environment step, one [`EpisodeRecord`] per
+//! finished episode, and sinks that keep them (memory, CSV).
 
 use crate::env::RewardSpec;
 use crate::learner::UpdateStats;
@@ -32,12 +33,37 @@ pub struct StepRecord {
     pub test_total: Option<f64>,
     /// Mean of this step's update statistics (`None` before learning starts).
     pub update: Option<UpdateStats>,
+    /// The episode this step ended, if it ended one.
+    pub episode_end: Option<EpisodeRecord>,
+}
+
+/// A finished training episode: its undiscounted return `Σ_t r_{k,t}` per component and
+/// weighted, and its length.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct EpisodeRecord {
+    /// Episode index, from 0.
+    pub episode: u64,
+    /// The step that ended it (from 1).
+    pub end_step: u64,
+    /// Steps in the episode.
+    pub length: u64,
+    /// `Σ_t r_{k,t}` per component, in the order of the reward spec.
+    pub returns: Vec<f64>,
+    /// `Σ_t Σ_k w_k r_{k,t}`.
+    pub total: f64,
+    /// Ended in a terminal state (`false`: truncated by a time limit).
+    pub terminated: bool,
 }
 
 /// Receives one record per environment step.
 pub trait MetricsSink {
     /// Records a step.
     fn record(&mut self, rec: &StepRecord) -> Result<(), MetricsError>;
+    /// Records a finished episode (after the step that ended it). Default: ignored.
+    fn record_episode(&mut self, ep: &EpisodeRecord) -> Result<(), MetricsError> {
+        let _ = ep;
+        Ok(())
+    }
     /// Flushes buffered output (end of training).
     fn flush(&mut self) -> Result<(), MetricsError> {
         Ok(())
@@ -59,6 +85,8 @@ impl MetricsSink for NullMetrics {
 pub struct MemoryMetrics {
     /// Records in step order.
     pub records: Vec<StepRecord>,
+    /// Finished episodes in order.
+    pub episodes: Vec<EpisodeRecord>,
 }
 
 impl MemoryMetrics {
@@ -75,6 +103,10 @@ impl MemoryMetrics {
 impl MetricsSink for MemoryMetrics {
     fn record(&mut self, rec: &StepRecord) -> Result<(), MetricsError> {
         self.records.push(rec.clone());
+        Ok(())
+    }
+    fn record_episode(&mut self, ep: &EpisodeRecord) -> Result<(), MetricsError> {
+        self.episodes.push(ep.clone());
         Ok(())
     }
 }

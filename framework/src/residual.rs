@@ -3,9 +3,11 @@
 
 use crate::checkpoint::{Checkpoint, CheckpointError};
 use crate::nn::NnError;
-use crate::policy::BasePolicy;
+use crate::policy::{BaseInput, BasePolicy};
 use crate::space::{BoxSpace, SpaceError};
+use crate::SeededRng;
 use rand::RngCore;
+use rand::SeedableRng;
 use std::path::Path;
 
 /// A stochastic tanh-Gaussian policy over `u ∈ (−1, 1)^m` given the input `x = (s, a_b)`:
@@ -52,15 +54,59 @@ pub enum ResidualError {
     /// The base action is not finite.
     #[error("base action is not finite")]
     NonFiniteBase,
+    /// The step's action bounds are not inside the map's action space.
+    #[error("the step's action bounds are not inside the action space")]
+    BoundsOutside,
 }
 
-/// The residual map of one stage: `a_e = clip(a_b + δ ⊙ u, lo, hi)`,
-/// `δ = λ (hi − lo) / 2`, `λ ∈ (0, 1]`.
+/// The residual map of one stage: `a_e = clip(a_b + δ ⊙ u, lo_t, hi_t)`,
+/// `δ = λ (hi − lo) / 2`, `λ ∈ (0, 1]`, with `[lo, hi]` the environment's action space and
+/// `[lo_t, hi_t] ⊆ [lo, hi]` the bounds of the step (the whole space unless the
+/// environment narrows them).
+///
+/// Serialised as `{space, lambda}`; deserialising validates like [`ResidualMap::new`].
+///
+/// ```
+/// use rdrl::{BoxSpace, ResidualMap};
+/// let map = ResidualMap::new(BoxSpace::symmetric(1, 2.0)?, 0.5)?;
+/// let mut a = [0.0f32];
+/// map.apply(&[1.5], &[1.0], &mut a)?; // 1.5 + 0.5 · 2 · 1 = 2.5, clipped to 2
+/// assert_eq!(a, [2.0]);
+/// let narrow = BoxSpace::new(vec![-1.0], vec![1.0])?; // e.g. a state-of-charge limit
+/// map.apply_within(&narrow, &[0.5], &[1.0], &mut a)?;
+/// assert_eq!(a, [1.0]);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(try_from = "RawMap", into = "RawMap")]
 pub struct ResidualMap {
     space: BoxSpace,
     lambda: f32,
     delta: Vec<f32>,
+}
+
+/// The serialised form of a [`ResidualMap`] (`δ` follows from the other two).
+#[derive(serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawMap {
+    space: BoxSpace,
+    lambda: f32,
+}
+
+impl TryFrom<RawMap> for ResidualMap {
+    type Error = ResidualError;
+    fn try_from(raw: RawMap) -> Result<Self, ResidualError> {
+        ResidualMap::new(raw.space, raw.lambda)
+    }
+}
+
+impl From<ResidualMap> for RawMap {
+    fn from(m: ResidualMap) -> Self {
+        RawMap {
+            space: m.space,
+            lambda: m.lambda,
+        }
+    }
 }
 
 impl ResidualMap {
@@ -75,6 +121,17 @@ impl ResidualMap {
             lambda,
             delta,
         })
+    }
+
+    /// The map of plain DRL over the whole box (`λ = 1`), to use with
+    /// [`ConstantBase::center`](crate::ConstantBase::center).
+    pub fn full(space: BoxSpace) -> Self {
+        let delta = space.half_width();
+        Self {
+            space,
+            lambda: 1.0,
+            delta,
+        }
     }
 
     /// The action box.
@@ -92,8 +149,23 @@ impl ResidualMap {
         &self.delta
     }
 
-    /// `out = clip(base + δ ⊙ u, lo, hi)`; `u` must be finite in `[−1, 1]`.
+    /// `out = clip(base + δ ⊙ u, lo, hi)` on the whole box; `u` must be finite in `[−1, 1]`.
     pub fn apply(&self, base: &[f32], u: &[f32], out: &mut [f32]) -> Result<(), ResidualError> {
+        self.apply_within(&self.space, base, u, out)
+    }
+
+    /// `out = clip(base + δ ⊙ u, lo_t, hi_t)` with the step's `bounds` (which must lie
+    /// inside the map's box); `u` must be finite in `[−1, 1]`.
+    pub fn apply_within(
+        &self,
+        bounds: &BoxSpace,
+        base: &[f32],
+        u: &[f32],
+        out: &mut [f32],
+    ) -> Result<(), ResidualError> {
+        if !bounds.is_within(&self.space) {
+            return Err(ResidualError::BoundsOutside);
+        }
         self.space.check_dim(base)?;
         self.space.check_dim(u)?;
         self.space.check_dim(out)?;
@@ -105,7 +177,7 @@ impl ResidualMap {
                 return Err(ResidualError::ResidualOutOfRange { index, value });
             }
         }
-        let (lo, hi) = (self.space.lo(), self.space.hi());
+        let (lo, hi) = (bounds.lo(), bounds.hi());
         for i in 0..out.len() {
             out[i] = (base[i] + self.delta[i] * u[i]).clamp(lo[i], hi[i]);
         }
@@ -217,25 +289,85 @@ impl<B: BasePolicy, A: ResidualActor> Residual<B, A> {
     /// `(a_b, u)` with `u = tanh(μ(s, a_b))`.
     pub fn act_deterministic(
         &mut self,
-        obs: &[f32],
+        input: &BaseInput<'_>,
         out: &mut [f32],
     ) -> Result<(&[f32], &[f32]), StageError> {
+        self.prepare(input)?;
+        self.actor.mode(&self.input, &mut self.u)?;
+        self.map
+            .apply_within(input.bounds, &self.a_base, &self.u, out)?;
+        Ok((&self.a_base, &self.u))
+    }
+
+    /// A stochastic action: `u ~ π_θ(·|s, a_b)` drawn with `rng`, `a_e` into `out`;
+    /// returns `(a_b, u)`.
+    pub fn act_stochastic(
+        &mut self,
+        input: &BaseInput<'_>,
+        rng: &mut dyn RngCore,
+        out: &mut [f32],
+    ) -> Result<(&[f32], &[f32]), StageError> {
+        self.prepare(input)?;
+        self.actor.sample(&self.input, rng, &mut self.u)?;
+        self.map
+            .apply_within(input.bounds, &self.a_base, &self.u, out)?;
+        Ok((&self.a_base, &self.u))
+    }
+
+    /// `a_b = π_b(input)` and the actor input `(s, a_b)`.
+    fn prepare(&mut self, input: &BaseInput<'_>) -> Result<(), StageError> {
         let m = self.map.space().dim();
-        if obs.len() + m != self.actor.input_dim() {
+        if input.obs.len() + m != self.actor.input_dim() {
             return Err(StageError::Dimension {
                 expected: self.actor.input_dim(),
-                got: obs.len(),
+                got: input.obs.len(),
             });
         }
         self.base
-            .base_action(obs, &mut self.a_base)
+            .base_action(input, &mut self.a_base)
             .map_err(|e| StageError::Base(Box::new(e)))?;
         self.input.clear();
-        self.input.extend_from_slice(obs);
+        self.input.extend_from_slice(input.obs);
         self.input.extend_from_slice(&self.a_base);
-        self.actor.mode(&self.input, &mut self.u)?;
-        self.map.apply(&self.a_base, &self.u, out)?;
-        Ok((&self.a_base, &self.u))
+        Ok(())
+    }
+
+    /// This stage acting stochastically with its own generator seeded by `seed` (for
+    /// exploration-like rollouts; [`Residual`] itself is the deterministic policy).
+    pub fn into_stochastic(self, seed: u64) -> Stochastic<B, A> {
+        Stochastic {
+            stage: self,
+            rng: SeededRng::seed_from_u64(seed),
+        }
+    }
+}
+
+/// A residual stage as a stochastic policy: `a_e = clip(a_b + δ ⊙ u)`, `u ~ π_θ(·|s, a_b)`,
+/// drawn from its own seeded generator (same seed, same actions).
+#[derive(Debug, Clone)]
+pub struct Stochastic<B, A> {
+    stage: Residual<B, A>,
+    rng: SeededRng,
+}
+
+impl<B, A> Stochastic<B, A> {
+    /// The deterministic stage back.
+    pub fn into_deterministic(self) -> Residual<B, A> {
+        self.stage
+    }
+}
+
+impl<B: BasePolicy, A: ResidualActor> BasePolicy for Stochastic<B, A> {
+    type Error = StageError;
+
+    fn action_dim(&self) -> usize {
+        self.stage.map.space().dim()
+    }
+
+    fn base_action(&mut self, input: &BaseInput<'_>, out: &mut [f32]) -> Result<(), StageError> {
+        self.stage
+            .act_stochastic(input, &mut self.rng, out)
+            .map(|_| ())
     }
 }
 
@@ -268,7 +400,7 @@ impl<B: BasePolicy, A: ResidualActor> BasePolicy for Residual<B, A> {
         self.map.space().dim()
     }
 
-    fn base_action(&mut self, obs: &[f32], out: &mut [f32]) -> Result<(), StageError> {
-        self.act_deterministic(obs, out).map(|_| ())
+    fn base_action(&mut self, input: &BaseInput<'_>, out: &mut [f32]) -> Result<(), StageError> {
+        self.act_deterministic(input, out).map(|_| ())
     }
 }

@@ -37,10 +37,37 @@ pub enum SpaceError {
 }
 
 /// A box `{a ∈ ℝ^m : lo ≤ a ≤ hi}` with finite bounds and `lo < hi` componentwise.
+///
+/// Deserialising validates like [`BoxSpace::new`]: a file cannot smuggle in an empty or
+/// inverted box.
+///
+/// ```
+/// use rdrl::BoxSpace;
+/// let b = BoxSpace::new(vec![-2.0, 0.0], vec![2.0, 1.0])?;
+/// assert_eq!(b.center(), vec![0.0, 0.5]);
+/// assert!(serde_json::from_str::<BoxSpace>(r#"{"lo":[1.0],"hi":[0.0]}"#).is_err());
+/// # Ok::<(), rdrl::SpaceError>(())
+/// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "RawBox")]
 pub struct BoxSpace {
     lo: Vec<f32>,
     hi: Vec<f32>,
+}
+
+/// The serialised form of a [`BoxSpace`], validated on the way in.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawBox {
+    lo: Vec<f32>,
+    hi: Vec<f32>,
+}
+
+impl TryFrom<RawBox> for BoxSpace {
+    type Error = SpaceError;
+    fn try_from(raw: RawBox) -> Result<Self, SpaceError> {
+        BoxSpace::new(raw.lo, raw.hi)
+    }
 }
 
 impl BoxSpace {
@@ -70,6 +97,15 @@ impl BoxSpace {
     /// The symmetric box `[-r, r]^m`.
     pub fn symmetric(dim: usize, r: f32) -> Result<Self, SpaceError> {
         Self::new(vec![-r; dim], vec![r; dim])
+    }
+
+    /// The interval `[lo, hi]` (`lo < hi` finite, guaranteed by the caller; used by the
+    /// toy environments).
+    pub(crate) fn interval(lo: f32, hi: f32) -> Self {
+        Self {
+            lo: vec![lo],
+            hi: vec![hi],
+        }
     }
 
     /// The square `[-1, 1]^2` (infallible; used by the toy environments).
@@ -132,6 +168,13 @@ impl BoxSpace {
             *x = x.clamp(l, h);
         }
         Ok(())
+    }
+
+    /// Whether this box lies inside `outer` (same dimension, `outer.lo ≤ lo`, `hi ≤ outer.hi`).
+    pub fn is_within(&self, outer: &BoxSpace) -> bool {
+        self.dim() == outer.dim()
+            && self.lo.iter().zip(&outer.lo).all(|(a, b)| a >= b)
+            && self.hi.iter().zip(&outer.hi).all(|(a, b)| a <= b)
     }
 
     /// Whether `lo ≤ a ≤ hi` holds componentwise (false on dimension mismatch).

@@ -1,7 +1,7 @@
 //! Toy environments with known optima, for tests, examples and the book.
 
 use crate::env::{Environment, EpisodeStatus, RewardSpec, Step};
-use crate::policy::BasePolicy;
+use crate::policy::{BaseInput, BasePolicy};
 use crate::space::BoxSpace;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
@@ -175,8 +175,12 @@ impl BasePolicy for BiasedOracle {
         2
     }
 
-    fn base_action(&mut self, obs: &[f32], out: &mut [f32]) -> Result<(), Infallible> {
-        for ((o, a), b) in out.iter_mut().zip(self.env.optimum(obs)).zip(&self.bias) {
+    fn base_action(&mut self, input: &BaseInput<'_>, out: &mut [f32]) -> Result<(), Infallible> {
+        for ((o, a), b) in out
+            .iter_mut()
+            .zip(self.env.optimum(input.obs))
+            .zip(&self.bias)
+        {
             *o = (a + b).clamp(-1.0, 1.0);
         }
         Ok(())
@@ -296,6 +300,138 @@ impl Environment for PointMass {
         Ok(Step {
             obs: self.obs(),
             reward: vec![-f64::from(d), -f64::from(effort)],
+            status,
+        })
+    }
+}
+
+/// Gymnasium's `Pendulum-v1`, from its documented dynamics: a rod of mass `m = 1`, length
+/// `l = 1` under gravity `g = 10`, torque `u ∈ [−2, 2]`, step `dt = 0.05`:
+///
+/// ```text
+/// θ̇' = clip(θ̇ + (3g/(2l) sin θ + 3/(m l²) u) dt, −8, 8),   θ' = θ + θ̇' dt,
+/// r  = −(norm(θ)² + 0.1 θ̇² + 0.001 u²)          (of the state before the step),
+/// ```
+///
+/// with `θ = 0` upright and `norm` the angle in `[−π, π)`. Observation
+/// `(cos θ, sin θ, θ̇)`; start `θ ~ U(−π, π)`, `θ̇ ~ U(−1, 1)`; never terminal, truncated
+/// after 200 steps. One reward component, `"reward"`. rl-baselines3-zoo's SAC reaches
+/// −202 ± 61 over evaluation episodes after 20 000 steps.
+#[derive(Debug, Clone)]
+pub struct Pendulum {
+    space: BoxSpace,
+    spec: RewardSpec,
+    rng: StdRng,
+    theta: f64,
+    theta_dot: f64,
+    t: usize,
+}
+
+impl Default for Pendulum {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Pendulum {
+    /// Steps before truncation.
+    pub const HORIZON: usize = 200;
+    /// Torque bound, N·m.
+    pub const MAX_TORQUE: f32 = 2.0;
+    /// Angular speed bound, rad/s.
+    pub const MAX_SPEED: f64 = 8.0;
+    /// Time step, s.
+    pub const DT: f64 = 0.05;
+    /// Gravity, m/s².
+    pub const G: f64 = 10.0;
+
+    /// The pendulum at rest, hanging down, until the first `reset`.
+    pub fn new() -> Self {
+        Self {
+            space: BoxSpace::interval(-Self::MAX_TORQUE, Self::MAX_TORQUE),
+            spec: RewardSpec::single(),
+            rng: StdRng::seed_from_u64(0),
+            theta: std::f64::consts::PI,
+            theta_dot: 0.0,
+            t: 0,
+        }
+    }
+
+    /// Puts the pendulum at `(θ, θ̇)` with the clock at 0 (for tests and demos).
+    pub fn set_state(&mut self, theta: f64, theta_dot: f64) -> Vec<f32> {
+        (self.theta, self.theta_dot, self.t) = (theta, theta_dot, 0);
+        self.obs()
+    }
+
+    /// `(θ, θ̇)`.
+    pub fn state(&self) -> (f64, f64) {
+        (self.theta, self.theta_dot)
+    }
+
+    /// `θ` wrapped into `[−π, π)`.
+    pub fn normalize_angle(theta: f64) -> f64 {
+        use std::f64::consts::PI;
+        (theta + PI).rem_euclid(2.0 * PI) - PI
+    }
+
+    fn obs(&self) -> Vec<f32> {
+        vec![
+            self.theta.cos() as f32,
+            self.theta.sin() as f32,
+            self.theta_dot as f32,
+        ]
+    }
+}
+
+impl Environment for Pendulum {
+    type Error = ToyError;
+
+    fn observation_dim(&self) -> usize {
+        3
+    }
+
+    fn action_space(&self) -> &BoxSpace {
+        &self.space
+    }
+
+    fn reward_spec(&self) -> &RewardSpec {
+        &self.spec
+    }
+
+    fn reset(&mut self, seed: Option<u64>) -> Result<Vec<f32>, ToyError> {
+        use std::f64::consts::PI;
+        if let Some(s) = seed {
+            self.rng = StdRng::seed_from_u64(s);
+        }
+        self.theta = self.rng.gen_range(-PI..PI);
+        self.theta_dot = self.rng.gen_range(-1.0..1.0);
+        self.t = 0;
+        Ok(self.obs())
+    }
+
+    fn step(&mut self, a: &[f32]) -> Result<Step, ToyError> {
+        if a.len() != 1 {
+            return Err(ToyError::Action {
+                expected: 1,
+                got: a.len(),
+            });
+        }
+        let u = f64::from(a[0].clamp(-Self::MAX_TORQUE, Self::MAX_TORQUE));
+        let (th, thdot) = (self.theta, self.theta_dot);
+        let cost = Self::normalize_angle(th).powi(2) + 0.1 * thdot * thdot + 0.001 * u * u;
+        let thdot_new = (thdot + (1.5 * Self::G * th.sin() + 3.0 * u) * Self::DT)
+            .clamp(-Self::MAX_SPEED, Self::MAX_SPEED);
+        self.theta = th + thdot_new * Self::DT;
+        self.theta_dot = thdot_new;
+        self.t += 1;
+        let status = if self.t >= Self::HORIZON {
+            EpisodeStatus::Truncated
+        } else {
+            EpisodeStatus::Running
+        };
+        Ok(Step {
+            obs: self.obs(),
+            reward: vec![-cost],
             status,
         })
     }

@@ -13,33 +13,41 @@ use crate::checkpoint::{Checkpoint, CheckpointError};
 use crate::critic::CriticSet;
 use crate::env::{Environment, EpisodeStatus};
 use crate::learner::{LearnError, Learner, UpdateStats};
-use crate::metrics::{MetricsError, MetricsSink, StepRecord};
+use crate::metrics::{EpisodeRecord, MetricsError, MetricsSink, StepRecord};
 use crate::nn::NnError;
-use crate::policy::BasePolicy;
+use crate::policy::{BaseInput, BasePolicy};
 use crate::residual::{ResidualActor, ResidualError, ResidualMap};
 use crate::sac::ConfigError;
 use crate::SeededRng;
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
+use std::ops::ControlFlow;
 
-type BoxError = Box<dyn std::error::Error + Send + Sync>;
+/// A boxed error from an environment, base policy or callback.
+pub type BoxError = Box<dyn std::error::Error + Send + Sync>;
 
-/// Training-loop settings. Defaults follow the RDRL authors' code.
+/// Training-loop settings.
+///
+/// [`TrainConfig::default`] is the usual off-policy setting (stable-baselines3's SAC with
+/// rl-baselines3-zoo's warm-up): one update of batch 256 per step after 1000 random-policy
+/// steps, a 10⁶-transition buffer; [`TrainConfig::rdrl_paper`] is the RDRL authors'.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TrainConfig {
     /// Environment steps `T`. Default `10_000`.
     pub total_steps: u64,
-    /// Learning starts once `t > learning_starts` (`t_1`). Default `960`.
+    /// Learning starts once `t > learning_starts` (`t_1`); before, the initial actor acts.
+    /// Default `1000` (paper `960`).
     pub learning_starts: u64,
-    /// Gradient updates per environment step. Default `4`.
+    /// Gradient updates per environment step. Default `1` (paper `4`).
     pub updates_per_step: usize,
-    /// Mini-batch size. Default `128`.
+    /// Mini-batch size. Default `256` (paper `128`).
     pub batch_size: usize,
-    /// Replay capacity (uniform replay, oldest overwritten). Default `30_000`.
+    /// Replay capacity (uniform replay, oldest overwritten; memory is touched only as it
+    /// fills). Default `1_000_000` (paper `30_000`).
     pub buffer_capacity: usize,
     /// Test the deterministic action on the training state every this many steps
-    /// (`0` = never; needs [`Environment::evaluate`]). Default `1` (every step, as the paper).
+    /// (`0` = never; needs [`Environment::evaluate`]). Default `0` (paper `1`, every step).
     pub test_every: u64,
     /// Seed of the first reset, exploration noise and batch sampling. Default `0`.
     pub seed: u64,
@@ -49,17 +57,31 @@ impl Default for TrainConfig {
     fn default() -> Self {
         Self {
             total_steps: 10_000,
-            learning_starts: 960,
-            updates_per_step: 4,
-            batch_size: 128,
-            buffer_capacity: 30_000,
-            test_every: 1,
+            learning_starts: 1000,
+            updates_per_step: 1,
+            batch_size: 256,
+            buffer_capacity: 1_000_000,
+            test_every: 0,
             seed: 0,
         }
     }
 }
 
 impl TrainConfig {
+    /// The RDRL authors' loop: learning from step 960 (day 10 of 96-step days), 4
+    /// updates of batch 128 per step, a 30 000-transition buffer, the deterministic
+    /// action tested on every step.
+    pub fn rdrl_paper() -> Self {
+        Self {
+            learning_starts: 960,
+            updates_per_step: 4,
+            batch_size: 128,
+            buffer_capacity: 30_000,
+            test_every: 1,
+            ..Self::default()
+        }
+    }
+
     /// Checks ranges.
     pub fn validate(&self) -> Result<(), ConfigError> {
         if self.batch_size == 0 {
@@ -159,6 +181,26 @@ pub enum TrainError {
         /// Cause.
         source: BufferError,
     },
+    /// A learner that does not bootstrap (`γ = 0`) met a step that is not terminal.
+    #[error("step {step}: the environment's episodes continue (the step returned Running or Truncated) but the learner does not bootstrap (gamma = 0), so it would ignore every later reward; set gamma > 0 (e.g. SacConfig::default()), or call Trainer::allow_myopic() if one-step targets are what you want")]
+    Myopic {
+        /// Step.
+        step: u64,
+    },
+    /// The environment's action bounds are not inside its action space.
+    #[error("step {step}: the environment's action bounds are not inside its action space")]
+    Bounds {
+        /// Step.
+        step: u64,
+    },
+    /// A training callback failed.
+    #[error("step {step}: callback: {source}")]
+    Callback {
+        /// Step.
+        step: u64,
+        /// Cause.
+        source: BoxError,
+    },
     /// The metrics sink failed.
     #[error("step {step}: metrics: {source}")]
     Metrics {
@@ -201,11 +243,11 @@ fn check_obs(obs: &[f32], n: usize, step: u64) -> Result<(), TrainError> {
 
 fn call_base<B: BasePolicy>(
     base: &mut B,
-    obs: &[f32],
+    input: &BaseInput<'_>,
     out: &mut [f32],
     step: u64,
 ) -> Result<(), TrainError> {
-    base.base_action(obs, out).map_err(|e| TrainError::Base {
+    base.base_action(input, out).map_err(|e| TrainError::Base {
         step,
         source: Box::new(e),
     })?;
@@ -270,6 +312,9 @@ pub struct Trainer<'a, E, B, L> {
     updates: u64,
     last_update: Option<UpdateStats>,
     step_stats: Vec<UpdateStats>,
+    episode_return: Vec<f64>,
+    episode_len: u64,
+    allow_myopic: bool,
 }
 
 impl<'a, E, B, L> Trainer<'a, E, B, L>
@@ -316,8 +361,9 @@ where
             .map_err(|source| TrainError::Buffer { step: 0, source })?;
         let obs = env.reset(Some(cfg.seed)).map_err(env_err::<E>(0))?;
         check_obs(&obs, n, 0)?;
+        check_bounds(&*env, 0)?;
         let mut a_base = vec![0.0f32; m];
-        call_base(base, &obs, &mut a_base, 0)?;
+        call_base(base, &BaseInput::from_env(&*env, &obs), &mut a_base, 0)?;
         Ok(Self {
             env,
             base,
@@ -341,8 +387,32 @@ where
             updates: 0,
             last_update: None,
             step_stats: Vec::with_capacity(cfg.updates_per_step),
+            episode_return: vec![0.0; k],
+            episode_len: 0,
+            allow_myopic: false,
             cfg: cfg.clone(),
         })
+    }
+
+    /// Accepts a learner that does not bootstrap (`γ = 0`) on an environment whose steps
+    /// return `Running` or `Truncated`: every critic then regresses the immediate reward
+    /// and the policy ignores what its action does to later steps, on purpose (the
+    /// paper's VVC setting, where an action does not change the next scenario). Without
+    /// this call such a step is refused with [`TrainError::Myopic`].
+    pub fn allow_myopic(mut self) -> Self {
+        self.allow_myopic = true;
+        self
+    }
+
+    /// Sets the total number of environment steps, to continue training past the first
+    /// `cfg.total_steps` with the same buffer, generator and learner.
+    pub fn set_total_steps(&mut self, total_steps: u64) {
+        self.cfg.total_steps = total_steps;
+    }
+
+    /// The environment being trained on.
+    pub fn env(&self) -> &E {
+        self.env
     }
 
     /// Environment steps done so far.
@@ -377,12 +447,13 @@ where
         self.input.clear();
         self.input.extend_from_slice(&self.obs);
         self.input.extend_from_slice(&self.a_base);
+        let bounds = self.env.action_bounds();
         let actor = self.learner.actor();
         actor
             .sample(&self.input, &mut self.rng, &mut self.u)
             .map_err(|source| TrainError::Actor { step, source })?;
         self.map
-            .apply(&self.a_base, &self.u, &mut self.a_train)
+            .apply_within(bounds, &self.a_base, &self.u, &mut self.a_train)
             .map_err(|source| TrainError::Residual { step, source })?;
 
         let mut test_reward = None;
@@ -391,7 +462,7 @@ where
                 .mode(&self.input, &mut self.u_test)
                 .map_err(|source| TrainError::Actor { step, source })?;
             self.map
-                .apply(&self.a_base, &self.u_test, &mut self.a_test)
+                .apply_within(bounds, &self.a_base, &self.u_test, &mut self.a_test)
                 .map_err(|source| TrainError::Residual { step, source })?;
             test_reward = self
                 .env
@@ -405,16 +476,27 @@ where
         let st = self.env.step(&self.a_train).map_err(env_err::<E>(step))?;
         check_obs(&st.obs, n, step)?;
         check_reward(&st.reward, k, step, "reward")?;
+        if st.status != EpisodeStatus::Terminated
+            && !self.allow_myopic
+            && !self.learner.bootstraps()
+        {
+            return Err(TrainError::Myopic { step });
+        }
+        check_bounds(&*self.env, step)?;
         for (d, r) in self.reward32.iter_mut().zip(&st.reward) {
             *d = *r as f32;
         }
         let keep_next = self.buffer.keeps_next();
-        match st.status {
-            EpisodeStatus::Running => call_base(self.base, &st.obs, &mut self.next_base, step)?,
-            EpisodeStatus::Truncated if keep_next => {
-                call_base(self.base, &st.obs, &mut self.next_base, step)?
-            }
-            _ => self.next_base.copy_from_slice(&self.a_base),
+        let bootstrap_base = match st.status {
+            EpisodeStatus::Running => true,
+            EpisodeStatus::Truncated => keep_next,
+            EpisodeStatus::Terminated => false,
+        };
+        if bootstrap_base {
+            let input = BaseInput::from_env(&*self.env, &st.obs);
+            call_base(self.base, &input, &mut self.next_base, step)?;
+        } else {
+            self.next_base.copy_from_slice(&self.a_base);
         }
         self.buffer
             .push(Transition {
@@ -429,12 +511,28 @@ where
             .map_err(|source| TrainError::Buffer { step, source })?;
 
         let train_total = self.spec.weighted(&st.reward).unwrap_or(f64::NAN);
+        for (acc, r) in self.episode_return.iter_mut().zip(&st.reward) {
+            *acc += r;
+        }
+        self.episode_len += 1;
         let rec_episode = self.episode;
+        let mut episode_end = None;
         if st.status.is_done() {
+            episode_end = Some(EpisodeRecord {
+                episode: self.episode,
+                end_step: step,
+                length: self.episode_len,
+                total: self.spec.weighted(&self.episode_return).unwrap_or(f64::NAN),
+                returns: std::mem::replace(&mut self.episode_return, vec![0.0; k]),
+                terminated: st.status == EpisodeStatus::Terminated,
+            });
+            self.episode_len = 0;
             self.episode += 1;
             self.obs = self.env.reset(None).map_err(env_err::<E>(step))?;
             check_obs(&self.obs, n, step)?;
-            call_base(self.base, &self.obs, &mut self.a_base, step)?;
+            check_bounds(&*self.env, step)?;
+            let input = BaseInput::from_env(&*self.env, &self.obs);
+            call_base(self.base, &input, &mut self.a_base, step)?;
         } else {
             self.obs = st.obs;
             std::mem::swap(&mut self.a_base, &mut self.next_base);
@@ -470,17 +568,64 @@ where
             test_reward,
             test_total,
             update,
+            episode_end,
         })
     }
 
     /// Runs the remaining steps up to `cfg.total_steps`, recording each in `metrics`.
     pub fn run<M: MetricsSink>(&mut self, metrics: &mut M) -> Result<TrainSummary, TrainError> {
+        self.run_with(metrics, |_, _| Ok(ControlFlow::Continue(())))
+    }
+
+    /// Runs the remaining steps up to `cfg.total_steps`, recording each step (and each
+    /// finished episode) in `metrics`, then calling `callback(trainer, record)`, which may
+    /// evaluate, log or checkpoint through the trainer and stops training early by
+    /// returning `ControlFlow::Break(())`. "Every `N` steps" is `rec.step % N == 0`, "each
+    /// episode" is `rec.episode_end.is_some()`. A callback error ends the run with
+    /// [`TrainError::Callback`]; the trainer stays usable (call `run_with` again to go on).
+    ///
+    /// ```
+    /// use std::ops::ControlFlow;
+    /// use rdrl::toy::QuadraticBandit;
+    /// use rdrl::{ConstantBase, NullMetrics, ResidualMap, Sac, SacConfig, TrainConfig, Trainer};
+    /// let mut env = QuadraticBandit::standard();
+    /// let cfg = SacConfig { actor_hidden: vec![16], critic_hidden: vec![16], ..SacConfig::rdrl_paper() };
+    /// let mut sac = Sac::for_env(&env, cfg)?;
+    /// let space = rdrl::Environment::action_space(&env).clone();
+    /// let mut base = ConstantBase::center(&space);
+    /// let map = ResidualMap::full(space);
+    /// let train = TrainConfig { total_steps: 1_000, learning_starts: 50, batch_size: 32, ..TrainConfig::default() };
+    /// let mut trainer = Trainer::new(&mut env, &mut base, &mut sac, &map, &train)?;
+    /// let mut seen = 0;
+    /// trainer.run_with(&mut NullMetrics, |t, rec| {
+    ///     seen += 1;
+    ///     Ok(if rec.step == 100 { ControlFlow::Break(()) } else { ControlFlow::Continue(()) })
+    /// })?;
+    /// assert_eq!((seen, trainer.steps_done()), (100, 100));
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
+    pub fn run_with<M, C>(
+        &mut self,
+        metrics: &mut M,
+        mut callback: C,
+    ) -> Result<TrainSummary, TrainError>
+    where
+        M: MetricsSink,
+        C: FnMut(&Self, &StepRecord) -> Result<ControlFlow<()>, BoxError>,
+    {
         while !self.is_finished() {
             let rec = self.step()?;
-            metrics.record(&rec).map_err(|source| TrainError::Metrics {
-                step: rec.step,
-                source,
-            })?;
+            let step = rec.step;
+            let metrics_err = |source| TrainError::Metrics { step, source };
+            metrics.record(&rec).map_err(metrics_err)?;
+            if let Some(ep) = &rec.episode_end {
+                metrics.record_episode(ep).map_err(metrics_err)?;
+            }
+            let flow =
+                callback(self, &rec).map_err(|source| TrainError::Callback { step, source })?;
+            if flow.is_break() {
+                break;
+            }
         }
         metrics.flush().map_err(|source| TrainError::Metrics {
             step: self.step,
@@ -497,6 +642,10 @@ where
         ckpt.set_meta("trainer.counters", &(self.step, self.episode, self.updates))?;
         ckpt.set_meta("trainer.rng", &self.rng)?;
         ckpt.set_meta("trainer.last_update", &self.last_update)?;
+        ckpt.set_meta(
+            "trainer.episode_so_far",
+            &(self.episode_len, &self.episode_return),
+        )?;
         ckpt.push("trainer.obs", vec![self.obs.len()], self.obs.clone());
         ckpt.push("trainer.base", vec![self.a_base.len()], self.a_base.clone());
         self.buffer.save_state("buffer", ckpt)?;
@@ -510,7 +659,9 @@ where
     /// Everything is checked before anything of the loop itself changes; the
     /// environment and learner are restored last (each refuses a mismatch unchanged).
     pub fn load_state(&mut self, ckpt: &Checkpoint) -> Result<(), CheckpointError> {
-        let cfg: TrainConfig = ckpt.meta("trainer.config")?;
+        let mut cfg: TrainConfig = ckpt.meta("trainer.config")?;
+        // A run may be continued past the steps it was started for.
+        cfg.total_steps = self.cfg.total_steps;
         if cfg != self.cfg {
             return Err(CheckpointError::Invalid {
                 name: "trainer.config".into(),
@@ -520,6 +671,17 @@ where
         let (step, episode, updates): (u64, u64, u64) = ckpt.meta("trainer.counters")?;
         let rng: SeededRng = ckpt.meta("trainer.rng")?;
         let last_update: Option<UpdateStats> = ckpt.meta("trainer.last_update")?;
+        let (episode_len, episode_return): (u64, Vec<f64>) = ckpt.meta("trainer.episode_so_far")?;
+        if episode_return.len() != self.episode_return.len() {
+            return Err(CheckpointError::Invalid {
+                name: "trainer.episode_so_far".into(),
+                reason: format!(
+                    "{} reward components, the environment has {}",
+                    episode_return.len(),
+                    self.episode_return.len()
+                ),
+            });
+        }
         let obs = ckpt.tensor("trainer.obs", self.obs.len())?.data.clone();
         let a_base = ckpt.tensor("trainer.base", self.a_base.len())?.data.clone();
         let mut buffer = self.buffer.clone();
@@ -529,10 +691,19 @@ where
         (self.step, self.episode, self.updates) = (step, episode, updates);
         self.rng = rng;
         self.last_update = last_update;
+        (self.episode_len, self.episode_return) = (episode_len, episode_return);
         self.obs = obs;
         self.a_base = a_base;
         self.buffer = buffer;
         Ok(())
+    }
+}
+
+fn check_bounds<E: Environment + ?Sized>(env: &E, step: u64) -> Result<(), TrainError> {
+    if env.action_bounds().is_within(env.action_space()) {
+        Ok(())
+    } else {
+        Err(TrainError::Bounds { step })
     }
 }
 

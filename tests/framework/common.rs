@@ -13,7 +13,7 @@ pub fn small_sac(seed: u64) -> SacConfig {
         lr_alpha: 1e-3,
         init_alpha: 0.05,
         seed,
-        ..Default::default()
+        ..SacConfig::rdrl_paper()
     }
 }
 
@@ -38,7 +38,9 @@ pub fn bandit_regret<P: BasePolicy>(policy: &mut P, n: usize, seed: u64) -> (f64
     let (mut regret, mut maxdev) = (0.0f64, 0.0f64);
     let mut obs = env.reset(Some(seed)).expect("reset");
     for _ in 0..n {
-        policy.base_action(&obs, &mut a).expect("policy");
+        policy
+            .base_action(&rdrl::BaseInput::from_env(&env, &obs), &mut a)
+            .expect("policy");
         let opt = env.optimum(&obs);
         let d2: f32 = a.iter().zip(&opt).map(|(x, y)| (x - y) * (x - y)).sum();
         regret += f64::from(env.weight_sum() * d2);

@@ -253,8 +253,9 @@ fn sac_weights_and_stages_round_trip_through_safetensors() {
     assert_eq!(loaded.map(), &map);
     let mut stage = stage;
     let (mut a1, mut a2) = ([0.0f32; 2], [0.0f32; 2]);
-    stage.base_action(&[0.5, 0.5], &mut a1).unwrap();
-    loaded.base_action(&[0.5, 0.5], &mut a2).unwrap();
+    let input = rdrl::BaseInput::new(&[0.5, 0.5], env.action_space());
+    stage.base_action(&input, &mut a1).unwrap();
+    loaded.base_action(&input, &mut a2).unwrap();
     assert_eq!(a1, a2);
     // Written atomically: no temporary files remain; garbage is an error, not a panic.
     let names: Vec<String> = std::fs::read_dir(&dir)

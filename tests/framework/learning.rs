@@ -3,8 +3,8 @@
 use super::common::{bandit_regret, short_train, small_sac};
 use rdrl::toy::{BiasedOracle, PointMass, QuadraticBandit};
 use rdrl::{
-    evaluate_policy, train, ConstantBase, Environment, FnBase, Learner, MemoryMetrics, Residual,
-    ResidualMap, Sac, SacConfig,
+    evaluate_policy, train, ConstantBase, Environment, EvalConfig, FnBase, Learner, MemoryMetrics,
+    Residual, ResidualMap, Sac, SacConfig,
 };
 
 #[test]
@@ -51,8 +51,9 @@ fn residual_stage_starts_at_a_biased_base_and_beats_it() {
     let mut obs = env.reset(Some(5)).unwrap();
     let (mut a, mut ab) = (vec![0.0f32; 2], vec![0.0f32; 2]);
     for _ in 0..50 {
-        rdrl::BasePolicy::base_action(&mut fresh, &obs, &mut a).unwrap();
-        rdrl::BasePolicy::base_action(&mut base_only, &obs, &mut ab).unwrap();
+        let input = rdrl::BaseInput::from_env(&env, &obs);
+        rdrl::BasePolicy::base_action(&mut fresh, &input, &mut a).unwrap();
+        rdrl::BasePolicy::base_action(&mut base_only, &input, &mut ab).unwrap();
         for (x, y) in a.iter().zip(&ab) {
             assert!((x - y).abs() < 1e-2, "initial stage action {x} vs base {y}");
         }
@@ -182,24 +183,26 @@ fn bootstrapped_sac_learns_a_multi_step_point_mass() {
     .unwrap();
     assert_eq!(summary.episodes, 6000 / horizon as u64);
     let mut stage = Residual::new(base, sac.actor().clone(), map).unwrap();
-    let learned = evaluate_policy(&mut env, &mut stage, 20, horizon, 123)
+    let learned = evaluate_policy(&mut env, &mut stage, &EvalConfig::new(20, horizon, 123))
         .unwrap()
         .mean_total;
     let idle = evaluate_policy(
         &mut env,
         &mut ConstantBase::center(&space),
-        20,
-        horizon,
-        123,
+        &EvalConfig::new(20, horizon, 123),
     )
     .unwrap()
     .mean_total;
     let mut oracle_policy = FnBase::new(2, |obs: &[f32], out: &mut [f32]| {
         out.copy_from_slice(&PointMass::oracle_action(obs, eta));
     });
-    let oracle = evaluate_policy(&mut env, &mut oracle_policy, 20, horizon, 123)
-        .unwrap()
-        .mean_total;
+    let oracle = evaluate_policy(
+        &mut env,
+        &mut oracle_policy,
+        &EvalConfig::new(20, horizon, 123),
+    )
+    .unwrap()
+    .mean_total;
     eprintln!("point mass returns: idle {idle:.3}, learned {learned:.3}, oracle {oracle:.3}");
     assert!(oracle > idle + 5.0, "oracle {oracle} idle {idle}");
     assert!(

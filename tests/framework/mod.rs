@@ -2,5 +2,6 @@
 
 mod common;
 mod components;
+mod episodic;
 mod learning;
 mod update_state;

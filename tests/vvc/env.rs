@@ -187,3 +187,48 @@ fn bad_actions_are_typed_errors_with_the_step() {
     );
     assert!(matches!(err, Err(EnvError::Config(ref m)) if m.contains("401 days")));
 }
+
+/// `ModelBase` is a function of its input: it plans on the scenario the environment
+/// publishes as its context, so the same input gives the same action offline, from a
+/// copy of the context, as online; an input without that context is a typed error.
+#[test]
+fn the_model_base_reads_the_scenario_from_the_context() {
+    use rdrl::{BaseInput, BasePolicy};
+    use vvc::environment::{Current, ModelBase, ModelBaseError};
+    use vvc::opf::ModelBasedPolicy;
+    let (net, devices) = setup("case33bw");
+    let mut e = env("case33bw", 4);
+    let mut base = ModelBase::new(
+        ModelBasedPolicy::mbo(&net, &devices, &OpfConfig::default()).unwrap(),
+        None,
+    );
+    let mut obs = e.reset(Some(4)).unwrap();
+    let m = e.action_space().dim();
+    let mut recorded: Vec<(Current, Vec<f32>, Vec<f32>)> = Vec::new();
+    for _ in 0..3 {
+        let mut a = vec![0.0f32; m];
+        base.base_action(&BaseInput::from_env(&e, &obs), &mut a)
+            .unwrap();
+        recorded.push((e.current().clone(), obs.clone(), a.clone()));
+        obs = e.step(&a).unwrap().obs;
+    }
+    // Offline, in reverse order, from copies of the contexts: the same actions, bit for bit.
+    let space = e.action_space().clone();
+    for (current, obs, online) in recorded.iter().rev() {
+        let mut a = vec![0.0f32; m];
+        let input = BaseInput {
+            obs,
+            context: current,
+            bounds: &space,
+        };
+        base.base_action(&input, &mut a).unwrap();
+        assert_eq!(&a, online, "step {}", current.step);
+    }
+    // The scenarios differ step to step, and so do the actions.
+    assert_ne!(recorded[0].2, recorded[2].2);
+    let err = base
+        .base_action(&BaseInput::new(&recorded[0].1, &space), &mut vec![0.0; m])
+        .unwrap_err();
+    assert!(matches!(err, ModelBaseError::Context(_)), "{err}");
+    assert!(err.to_string().contains("Current"), "{err}");
+}

@@ -244,3 +244,41 @@ fn shards_partition_the_grid_and_model_based_units_come_first() {
         assert!(parse_shard(bad).is_err(), "{bad}");
     }
 }
+
+/// A hand-written run configuration means the paper's run: the `[sac]`/`[train]` settings
+/// it leaves out are the paper's (not rdrl's generic SAC defaults), the ones it gives are
+/// kept, and a bad value is an error naming its line.
+#[test]
+fn a_partial_run_configuration_takes_the_papers_settings() {
+    let cfg = RunConfig::from_toml(
+        "case = \"case33bw\"\nseed = 1\nmethod = { kind = \"drl\" }\n\
+         [sac]\nactor_hidden = [64, 64]\n[train]\nbatch_size = 32\n",
+    )
+    .unwrap();
+    let paper = rdrl::SacConfig::rdrl_paper();
+    assert_eq!(cfg.sac.actor_hidden, vec![64, 64]);
+    assert_eq!(
+        (cfg.sac.gamma, cfg.sac.lr_actor, &cfg.sac.critic_hidden),
+        (0.0, 1e-4, &paper.critic_hidden)
+    );
+    assert_eq!(
+        (
+            cfg.train.batch_size,
+            cfg.train.updates_per_step,
+            cfg.train.test_every
+        ),
+        (32, 4, 1)
+    );
+    // No tables at all: the paper's settings throughout.
+    let bare = RunConfig::from_toml("case = \"case69\"\nseed = 0\nmethod = { kind = \"ambo\" }\n")
+        .unwrap();
+    assert_eq!(
+        (bare.sac, bare.train),
+        (paper, rdrl::TrainConfig::rdrl_paper())
+    );
+    let err = RunConfig::from_toml(
+        "case = \"case33bw\"\nseed = 0\nmethod = { kind = \"drl\" }\n[sac]\ngamma = \"high\"\n",
+    )
+    .unwrap_err();
+    assert!(err.contains("line 5") && err.contains("gamma"), "{err}");
+}

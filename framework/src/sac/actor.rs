@@ -7,7 +7,8 @@ use rand::Rng;
 use rand_distr::StandardNormal;
 use std::sync::Arc;
 
-const HALF_LN_2PI: f32 = 0.918_938_5;
+/// `ln(2π)/2`.
+pub(crate) const HALF_LN_2PI: f32 = 0.918_938_5;
 
 /// `u = tanh(μ(x) + σ(x) ⊙ ξ)` with `[μ, z] = f_θ(x)` (one MLP, `2m` outputs) and
 /// `log σ = lo + (hi − lo)(tanh(z) + 1)/2`;
@@ -21,10 +22,16 @@ pub struct GaussianActor {
     log_std_max: f32,
 }
 
-/// Stable `ln(1 + e^x)`.
+/// One coordinate of the tanh-Gaussian log-density, `log π = Σ_i` of this:
+/// `−ξ²/2 − ln(2π)/2 − log σ − ln(1 − tanh² p)` with `p = μ + σ ξ`, the last term computed
+/// stably as `2 ln 2 − 2p − 2 softplus(−2p)`. The one implementation, used when acting and
+/// inside the update.
 #[inline]
-pub(crate) fn softplus(x: f32) -> f32 {
-    x.max(0.0) + (-x.abs()).exp().ln_1p()
+pub(crate) fn squashed_log_prob(xi: f32, log_std: f32, p: f32) -> f32 {
+    let z2 = p * -2.0;
+    let softplus = z2.max(0.0) + ((-z2.abs()).exp() + 1.0).ln();
+    let c0 = -0.5 * xi * xi - HALF_LN_2PI - 2.0 * std::f32::consts::LN_2;
+    softplus * 2.0 - log_std - z2 + c0
 }
 
 impl GaussianActor {
@@ -99,10 +106,7 @@ impl GaussianActor {
                 let xi: f32 = rng.sample(StandardNormal);
                 let p = row[i] + ls.exp() * xi;
                 u.push(p.tanh());
-                lp += -0.5 * xi * xi
-                    - ls
-                    - HALF_LN_2PI
-                    - 2.0 * (std::f32::consts::LN_2 - p - softplus(-2.0 * p));
+                lp += squashed_log_prob(xi, ls, p);
             }
             logp.push(lp);
         }
@@ -180,5 +184,57 @@ impl PersistActor for GaussianActor {
             name: prefix.into(),
             reason: e.to_string(),
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::nn::MlpShape;
+    use crate::SeededRng;
+    use rand::SeedableRng;
+
+    /// The log-probability `sample` returns equals the density of the tanh-Gaussian
+    /// computed independently in f64 from the network's `(μ, z)` and the same noise.
+    #[test]
+    fn sampled_log_prob_matches_an_f64_reference() {
+        let (n, m) = (5, 3);
+        let mut rng = SeededRng::seed_from_u64(3);
+        let shape = MlpShape {
+            input: n + m,
+            hidden: vec![16],
+            output: 2 * m,
+            nets: 1,
+        };
+        let net = MlpWeights::init(shape, Some(0.5), &mut rng).unwrap();
+        let actor = GaussianActor::new(Arc::new(net), m, -5.0, 2.0).unwrap();
+        let input: Vec<f32> = (0..n + m).map(|i| (i as f32 * 0.37).sin()).collect();
+        let out = actor
+            .net
+            .forward(&input, 1, &mut Workspace::default())
+            .unwrap()
+            .to_vec();
+        for seed in 0..20 {
+            let mut r = SeededRng::seed_from_u64(seed);
+            let mut u = vec![0.0f32; m];
+            let lp = actor.sample(&input, &mut r, &mut u).unwrap();
+            let mut r = SeededRng::seed_from_u64(seed);
+            let mut reference = 0.0f64;
+            for i in 0..m {
+                let xi = f64::from(r.sample::<f32, _>(StandardNormal));
+                let z = f64::from(out[m + i]);
+                let log_std = -5.0 + 0.5 * 7.0 * (z.tanh() + 1.0);
+                let p = f64::from(out[i]) + log_std.exp() * xi;
+                assert!((p.tanh() - f64::from(u[i])).abs() < 1e-5);
+                reference += -0.5 * xi * xi
+                    - 0.5 * (2.0 * std::f64::consts::PI).ln()
+                    - log_std
+                    - (1.0 - p.tanh().powi(2)).ln();
+            }
+            assert!(
+                (f64::from(lp) - reference).abs() < 1e-4 * (1.0 + reference.abs()),
+                "seed {seed}: {lp} vs {reference}"
+            );
+        }
     }
 }

@@ -26,22 +26,38 @@ pub const MAX_LAYERS: usize = 16;
 /// Widest hidden layer a network may have.
 pub const MAX_WIDTH: usize = 16_384;
 
-/// SAC hyperparameters. Defaults follow the RDRL authors' code.
+/// SAC hyperparameters.
+///
+/// [`SacConfig::default`] is standard SAC as stable-baselines3 and CleanRL set it up
+/// (γ 0.99, twin critics, 256×256 networks, Adam 3e-4, τ 0.005, automatic α);
+/// [`SacConfig::rdrl_paper`] is the RDRL authors' one-step setting.
+///
+/// ```
+/// use rdrl::SacConfig;
+/// let standard = SacConfig::default();
+/// assert_eq!((standard.gamma, standard.twins()), (0.99, 2));
+/// let paper = SacConfig::rdrl_paper();
+/// assert_eq!((paper.gamma, paper.twins(), paper.actor_hidden.clone()), (0.0, 1, vec![512, 512]));
+/// let wrong = SacConfig { gamma: 1.0, ..SacConfig::default() };
+/// assert_eq!(wrong.validate().unwrap_err().field, "gamma");
+/// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SacConfig {
-    /// Actor hidden widths. Default `[512, 512]`.
+    /// Actor hidden widths. Default `[256, 256]` (paper `[512, 512]`).
     pub actor_hidden: Vec<usize>,
-    /// Critic hidden widths (every critic). Default `[512, 512]`.
+    /// Critic hidden widths (every critic). Default `[256, 256]` (paper `[512, 512]`).
     pub critic_hidden: Vec<usize>,
-    /// Actor Adam learning rate. Default `1e-4`.
+    /// Actor Adam learning rate. Default `3e-4` (paper `1e-4`).
     pub lr_actor: f64,
     /// Critic Adam learning rate. Default `3e-4`.
     pub lr_critic: f64,
     /// Temperature Adam learning rate (on `log α`). Default `3e-4`.
     pub lr_alpha: f64,
-    /// Discount `γ ∈ [0, 1)`. Default `0` (one-step: critics regress the immediate
-    /// reward components, no target networks).
+    /// Discount `γ ∈ [0, 1)`. Default `0.99`. The paper's `0` makes critics regress the
+    /// immediate reward components (no target networks); with an environment whose
+    /// episodes continue the trainer then asks for
+    /// [`Trainer::allow_myopic`](crate::Trainer::allow_myopic).
     pub gamma: f64,
     /// Polyak factor `τ ∈ (0, 1]` of the target networks (`γ > 0` only). Default `0.005`.
     pub tau: f64,
@@ -71,12 +87,12 @@ pub struct SacConfig {
 impl Default for SacConfig {
     fn default() -> Self {
         Self {
-            actor_hidden: vec![512, 512],
-            critic_hidden: vec![512, 512],
-            lr_actor: 1e-4,
+            actor_hidden: vec![256, 256],
+            critic_hidden: vec![256, 256],
+            lr_actor: 3e-4,
             lr_critic: 3e-4,
             lr_alpha: 3e-4,
-            gamma: 0.0,
+            gamma: 0.99,
             tau: 0.005,
             twin_critics: None,
             init_alpha: 1.0,
@@ -92,6 +108,19 @@ impl Default for SacConfig {
 }
 
 impl SacConfig {
+    /// The RDRL authors' settings: one-step critics (`γ = 0`, one critic per reward
+    /// component, no targets), hidden `[512, 512]`, actor Adam `1e-4`, critics and `α`
+    /// `3e-4`, `α_0 = 1` tuned toward `H̄ = −m`.
+    pub fn rdrl_paper() -> Self {
+        Self {
+            actor_hidden: vec![512, 512],
+            critic_hidden: vec![512, 512],
+            lr_actor: 1e-4,
+            gamma: 0.0,
+            ..Self::default()
+        }
+    }
+
     /// Checks every field's range.
     pub fn validate(&self) -> Result<(), ConfigError> {
         for (field, h) in [

@@ -12,10 +12,11 @@
 //! and checked finite first; only then are the optimiser steps and the Polyak update
 //! applied. On error nothing changes, not even the learner's random stream.
 
+use super::actor::squashed_log_prob;
 use super::{ConfigError, GaussianActor, SacConfig, SacCritics};
 use crate::buffer::Batch;
 use crate::checkpoint::{Checkpoint, CheckpointError};
-use crate::env::RewardSpec;
+use crate::env::{Environment, RewardSpec};
 use crate::learner::{LearnError, Learner, UpdateStats};
 use crate::nn::{all_finite, Adam, MlpShape, MlpWeights, TrainWorkspace, Workspace};
 use crate::residual::PersistActor;
@@ -24,8 +25,6 @@ use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
 use std::path::Path;
 use std::sync::Arc;
-
-const HALF_LN_2PI: f32 = 0.918_938_5;
 
 /// Soft actor-critic over residual actions with `K` component critics (see [`super`]).
 #[derive(Debug)]
@@ -94,6 +93,17 @@ impl From<ConfigError> for LearnError {
 }
 
 impl Sac {
+    /// Builds networks sized for `env`: its observation length, action dimension and
+    /// reward components (so they cannot disagree with it).
+    pub fn for_env<E: Environment + ?Sized>(env: &E, cfg: SacConfig) -> Result<Self, LearnError> {
+        Self::new(
+            cfg,
+            env.observation_dim(),
+            env.action_space().dim(),
+            env.reward_spec().clone(),
+        )
+    }
+
     /// Builds networks for observations of length `obs_dim`, actions of length `act_dim`
     /// and the reward components of `spec` (one critic, or twins, per component).
     pub fn new(
@@ -350,11 +360,7 @@ impl Sac {
                 let ls = (th + 1.0) * half + lo;
                 let sd = ls.exp();
                 let p = mu + sd * xi;
-                // ln(1 − tanh² p) = 2 ln 2 + z2 − 2 softplus(z2), z2 = −2p
-                let z2 = p * -2.0;
-                let softplus = z2.max(0.0) + ((-z2.abs()).exp() + 1.0).ln();
-                let c0 = -0.5 * xi * xi - HALF_LN_2PI - 2.0 * std::f32::consts::LN_2;
-                lp += softplus * 2.0 - ls - z2 + c0;
+                lp += squashed_log_prob(xi, ls, p);
                 s.th[j] = th;
                 s.sd[j] = sd;
                 s.u[j] = p.tanh();
@@ -736,6 +742,7 @@ mod tests {
     //! ensemble op is itself checked against an f64 reference in `nn::trainable`).
     use super::*;
     use crate::nn::{GradMode, Mat, TrainableMlp};
+    use crate::sac::actor::HALF_LN_2PI;
     use dfdx::prelude::*;
 
     type Ot = OwnedTape<f32, Cpu>;

@@ -4,14 +4,15 @@
 //! `(seed, step)`, so a sweep computes each action once: [`ActionTable::compute`] solves
 //! the OPF for every step of a day range (and evaluates it by AC power flow on the
 //! accurate network), and [`ModelBase`] looks actions up by the seed and step of the
-//! environment's current scenario, solving the OPF itself only for a step the table lacks.
+//! scenario in its input's context (the environment's [`Current`](super::Current)),
+//! solving the OPF itself only for a step the table lacks.
 
 use std::sync::Arc;
 
-use rdrl::BasePolicy;
+use rdrl::{BaseInput, BasePolicy, ContextError};
 use serde::{Deserialize, Serialize};
 
-use super::ScenarioFeed;
+use super::Current;
 use crate::opf::{ModelBasedPolicy, OpfError, SolutionPath};
 use crate::profile::{draw_scenario, Profile, ScenarioConfig};
 
@@ -110,42 +111,49 @@ fn path_name(path: &SolutionPath) -> &'static str {
     }
 }
 
-/// A model-based base policy for RL: the OPF action of the environment's current scenario.
+/// A model-based base policy for RL: the OPF action of the scenario in its input's
+/// context (a [`Current`], as [`VvcEnv`](super::VvcEnv) publishes): a function of that
+/// scenario alone, so it gives the same action online, offline and on another
+/// environment.
 pub struct ModelBase {
     policy: ModelBasedPolicy,
-    feed: ScenarioFeed,
     table: Option<Arc<ActionTable>>,
     dim: usize,
 }
 
 impl ModelBase {
-    /// Plans with `policy` on the scenarios published by `feed` (see
-    /// [`VvcEnv::feed`](super::VvcEnv::feed)), reading precomputed actions from `table`.
-    pub fn new(
-        policy: ModelBasedPolicy,
-        feed: ScenarioFeed,
-        table: Option<Arc<ActionTable>>,
-    ) -> ModelBase {
+    /// Plans with `policy`, reading precomputed actions from `table`.
+    pub fn new(policy: ModelBasedPolicy, table: Option<Arc<ActionTable>>) -> ModelBase {
         let mut policy = policy;
         let dim = policy.evaluator_mut().devices().len();
-        ModelBase {
-            policy,
-            feed,
-            table,
-            dim,
-        }
+        ModelBase { policy, table, dim }
     }
 }
 
+/// Errors of [`ModelBase`].
+#[derive(Debug, thiserror::Error)]
+pub enum ModelBaseError {
+    /// The input carries no [`Current`] scenario.
+    #[error(transparent)]
+    Context(#[from] ContextError),
+    /// The OPF failed.
+    #[error(transparent)]
+    Opf(#[from] OpfError),
+}
+
 impl BasePolicy for ModelBase {
-    type Error = OpfError;
+    type Error = ModelBaseError;
 
     fn action_dim(&self) -> usize {
         self.dim
     }
 
-    fn base_action(&mut self, _obs: &[f32], out: &mut [f32]) -> Result<(), OpfError> {
-        let current = self.feed.lock().unwrap_or_else(|e| e.into_inner()).clone();
+    fn base_action(
+        &mut self,
+        input: &BaseInput<'_>,
+        out: &mut [f32],
+    ) -> Result<(), ModelBaseError> {
+        let current: &Current = input.context()?;
         let cached = self
             .table
             .as_ref()

@@ -13,7 +13,7 @@
 
 mod base;
 
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 
 use rdrl::space::BoxSpace;
 use rdrl::{Checkpoint, CheckpointError};
@@ -21,7 +21,7 @@ use rdrl::{EpisodeStatus, RewardSpec, Step};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-pub use base::{ActionTable, ModelBase, TableRow};
+pub use base::{ActionTable, ModelBase, ModelBaseError, TableRow};
 
 use crate::device::{DeviceSet, Scenario};
 use crate::network::Network;
@@ -94,8 +94,8 @@ pub fn reward_total(loss_kw: f64, violation: f64, c_v: f64) -> f64 {
 }
 
 /// What the environment is showing now: the seed and absolute profile step of the current
-/// state and its scenario. Shared with [`ModelBase`], which plans on the same scenario
-/// the operator measures.
+/// state and its scenario (the loads and generation the operator measures). It is the
+/// environment's [context](rdrl::Environment::context), from which [`ModelBase`] plans.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Current {
     /// Scenario seed.
@@ -105,9 +105,6 @@ pub struct Current {
     /// The scenario of that step.
     pub scenario: Scenario,
 }
-
-/// A handle on the environment's current scenario.
-pub type ScenarioFeed = Arc<Mutex<Current>>;
 
 /// The VVC environment; implements [`rdrl::Environment`].
 pub struct VvcEnv {
@@ -125,7 +122,7 @@ pub struct VvcEnv {
     obs: Vec<f32>,
     space: BoxSpace,
     spec: RewardSpec,
-    feed: ScenarioFeed,
+    current: Current,
     last: Option<AcEvaluation>,
 }
 
@@ -187,19 +184,14 @@ impl VvcEnv {
             obs: vec![0.0; 3 * n_bus + m],
             space,
             spec,
-            feed: Arc::new(Mutex::new(Current {
+            current: Current {
                 seed,
                 step: first_step,
                 scenario,
-            })),
+            },
             profile,
             last: None,
         })
-    }
-
-    /// The handle a [`ModelBase`] reads the current scenario from.
-    pub fn feed(&self) -> ScenarioFeed {
-        Arc::clone(&self.feed)
     }
 
     /// Steps in one episode.
@@ -213,11 +205,8 @@ impl VvcEnv {
     }
 
     /// The scenario of the current state.
-    pub fn current(&self) -> Current {
-        self.feed
-            .lock()
-            .map(|c| c.clone())
-            .unwrap_or_else(|e| e.into_inner().clone())
+    pub fn current(&self) -> &Current {
+        &self.current
     }
 
     fn publish(&mut self) {
@@ -230,8 +219,7 @@ impl VvcEnv {
             self.n_bus,
             self.n_ib_er,
         );
-        let mut cur = self.feed.lock().unwrap_or_else(|e| e.into_inner());
-        *cur = Current {
+        self.current = Current {
             seed: self.seed,
             step,
             scenario,
@@ -240,10 +228,9 @@ impl VvcEnv {
 
     /// Power flow of the current scenario with the devices at `q_prev`; fills `obs`.
     fn observe(&mut self) -> Result<Vec<f32>, EnvError> {
-        let scenario = self.current().scenario;
         let step = self.t;
         self.evaluator
-            .evaluate(&scenario, &self.q_prev)
+            .evaluate(&self.current.scenario, &self.q_prev)
             .map_err(|source| EnvError::PowerFlow { step, source })?;
         let sol = self
             .evaluator
@@ -285,11 +272,10 @@ impl VvcEnv {
 
     /// Reward components `[−loss MW, −violation p.u.]` of `q_buf` on the current scenario.
     fn reward_of_action(&mut self) -> Result<Vec<f64>, EnvError> {
-        let scenario = self.current().scenario;
         let step = self.t;
         let ev = self
             .evaluator
-            .evaluate(&scenario, &self.q_buf)
+            .evaluate(&self.current.scenario, &self.q_buf)
             .map_err(|source| EnvError::PowerFlow { step, source })?;
         self.last = Some(ev);
         Ok(reward_components(ev.loss_kw, ev.violation).to_vec())
@@ -309,6 +295,11 @@ impl rdrl::Environment for VvcEnv {
 
     fn reward_spec(&self) -> &RewardSpec {
         &self.spec
+    }
+
+    /// The [`Current`] scenario, which [`ModelBase`] plans on.
+    fn context(&self) -> &dyn std::any::Any {
+        &self.current
     }
 
     fn reset(&mut self, seed: Option<u64>) -> Result<Vec<f32>, EnvError> {

@@ -124,11 +124,13 @@ pub struct RunConfig {
     /// OPF and reward settings (`c_v`, voltage band, `rx_scale`).
     #[serde(default)]
     pub opf: OpfConfig,
-    /// Learner settings (two-critic SAC, `γ = 0` by default).
-    #[serde(default)]
+    /// Learner settings (the paper's, `SacConfig::rdrl_paper`, for whatever a file read
+    /// by [`RunConfig::from_toml`] leaves out).
+    #[serde(default = "SacConfig::rdrl_paper")]
     pub sac: SacConfig,
-    /// Training-loop settings (`learning_starts`, updates per step, batch, buffer).
-    #[serde(default)]
+    /// Training-loop settings (`learning_starts`, updates per step, batch, buffer; the
+    /// paper's, `TrainConfig::rdrl_paper`, for what a file leaves out).
+    #[serde(default = "TrainConfig::rdrl_paper")]
     pub train: TrainConfig,
     /// Device placements; `None` takes the paper's for an embedded case.
     #[serde(default)]
@@ -154,12 +156,31 @@ impl RunConfig {
                 ..EnvConfig::default()
             },
             opf: OpfConfig::default(),
-            sac: SacConfig::default(),
-            train: TrainConfig::default(),
+            sac: SacConfig::rdrl_paper(),
+            train: TrainConfig::rdrl_paper(),
             devices: None,
             profile: None,
             provenance: None,
         }
+    }
+
+    /// Reads a TOML run configuration (as `config.toml` is written). Settings of the
+    /// `[sac]` and `[train]` tables that the file leaves out take the paper's values
+    /// (`SacConfig::rdrl_paper`, `TrainConfig::rdrl_paper`), not `rdrl`'s generic defaults,
+    /// so a short hand-written file means the paper's run. Errors name the line and field.
+    pub fn from_toml(text: &str) -> Result<RunConfig, String> {
+        let mut cfg: RunConfig = toml::from_str(text).map_err(|e| e.to_string())?;
+        let table: toml::Table = toml::from_str(text).map_err(|e| e.to_string())?;
+        let given = |name: &str| -> Vec<String> {
+            table
+                .get(name)
+                .and_then(toml::Value::as_table)
+                .map(|t| t.keys().cloned().collect())
+                .unwrap_or_default()
+        };
+        cfg.sac = overlay(&cfg.sac, SacConfig::rdrl_paper(), &given("sac"))?;
+        cfg.train = overlay(&cfg.train, TrainConfig::rdrl_paper(), &given("train"))?;
+        Ok(cfg)
     }
 
     /// The run's directory name: `<case>-<method>-s<seed>-d<days>`.
@@ -213,4 +234,23 @@ impl RunConfig {
             _ => None,
         }
     }
+}
+
+/// `base` with the fields named in `given` taken from `read` (both serialise to the same
+/// struct's fields).
+fn overlay<T>(read: &T, base: T, given: &[String]) -> Result<T, String>
+where
+    T: Serialize + serde::de::DeserializeOwned,
+{
+    let as_map = |v: &T| match serde_json::to_value(v) {
+        Ok(serde_json::Value::Object(m)) => Ok(m),
+        other => Err(format!("cannot overlay settings: {other:?}")),
+    };
+    let (read, mut merged) = (as_map(read)?, as_map(&base)?);
+    for key in given {
+        if let Some(v) = read.get(key) {
+            merged.insert(key.clone(), v.clone());
+        }
+    }
+    serde_json::from_value(serde_json::Value::Object(merged)).map_err(|e| e.to_string())
 }

@@ -545,11 +545,11 @@ fn learning_rows(
         resumed_rows: 0,
         learning_from: None,
     };
-    let ambo_base = |env: &VvcEnv| -> Result<ModelBase, RunError> {
+    let ambo_base = || -> Result<ModelBase, RunError> {
         let table = action_table(setup, Method::Ambo, ctx)?;
         let policy = ModelBasedPolicy::ambo(&setup.net, &setup.devices, &cfg.opf)
             .map_err(|e| setup_err(e.to_string()))?;
-        Ok(ModelBase::new(policy, env.feed(), Some(table)))
+        Ok(ModelBase::new(policy, Some(table)))
     };
     let lambda =
         |l: f64| ResidualMap::new(space.clone(), l as f32).map_err(|e| setup_err(e.to_string()));
@@ -565,7 +565,7 @@ fn learning_rows(
             stage.train(&mut env, &mut base, lambda(1.0)?, &mut recorder)?;
         }
         Method::Rdrl { lambda: l } => {
-            let mut base = ambo_base(&env)?;
+            let mut base = ambo_base()?;
             let map = lambda(l)?;
             let actor = stage.train(&mut env, &mut base, map.clone(), &mut recorder)?;
             let trained = Residual::new(base, actor, map).map_err(|e| setup_err(e.to_string()))?;
@@ -576,9 +576,8 @@ fn learning_rows(
         Method::Brdrl { lambda2, .. } => {
             let first = cfg.first_stage().expect("a boost has a first stage");
             let path = ctx.out_dir.join(first.name()).join("stage.safetensors");
-            let mut base: Residual<ModelBase, GaussianActor> =
-                Residual::load(ambo_base(&env)?, &path)
-                    .map_err(|e| setup_err(format!("{}: {e}", path.display())))?;
+            let mut base: Residual<ModelBase, GaussianActor> = Residual::load(ambo_base()?, &path)
+                .map_err(|e| setup_err(format!("{}: {e}", path.display())))?;
             if base.map().space() != &space {
                 return Err(setup_err(format!(
                     "{}: the stored stage's action box {:?}..{:?} is not this environment's {:?}..{:?}",
@@ -639,8 +638,11 @@ impl StageRun<'_> {
             run: name.clone(),
             message: format!("cannot build the learner: {e}"),
         })?;
-        let mut trainer =
-            Trainer::new(env, base, &mut learner, &map, &cfg.train).map_err(train_err)?;
+        // γ = 0 on a 300-day episode is the paper's choice: an action does not change the
+        // next scenario, so one-step critics are what the method asks for.
+        let mut trainer = Trainer::new(env, base, &mut learner, &map, &cfg.train)
+            .map_err(train_err)?
+            .allow_myopic();
         if let Some(ckpt) = &self.resume {
             trainer.load_state(ckpt).map_err(ckpt_err)?;
             recorder.rows = ckpt.meta("run.rows").map_err(ckpt_err)?;

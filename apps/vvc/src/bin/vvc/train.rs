@@ -60,7 +60,8 @@ pub fn run_cmd(args: &Args) -> Result<()> {
             refuse_with_config(args)?;
             let text = std::fs::read_to_string(path)
                 .with_context(|| format!("cannot read {}", path.display()))?;
-            toml::from_str(&text)
+            RunConfig::from_toml(&text)
+                .map_err(anyhow::Error::msg)
                 .with_context(|| format!("{}: invalid run configuration", path.display()))?
         }
         None => {
