@@ -26,17 +26,19 @@ pub enum LearnError {
     Nn(#[from] NnError),
 }
 
-/// Diagnostics of one update.
+/// Diagnostics of one update: what every actor-critic learner has (critic and actor
+/// losses) and what only some have (a temperature, a policy entropy).
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct UpdateStats {
     /// Critic loss per reward component (mean over twins), `(1/B) Σ (Q − y)²`.
     pub critic_loss: Vec<f64>,
     /// Actor loss `(1/B) Σ [α log π − Σ_k w_k min_j Q_{k,j}]`.
     pub actor_loss: f64,
-    /// Temperature `α` after the update.
-    pub alpha: f64,
-    /// Entropy estimate `−(1/B) Σ log π(u|x)`.
-    pub entropy: f64,
+    /// Temperature `α` after the update (entropy-regularised learners such as SAC;
+    /// `None` for a learner without one).
+    pub alpha: Option<f64>,
+    /// Entropy estimate `−(1/B) Σ log π(u|x)` (`None` for a deterministic actor).
+    pub entropy: Option<f64>,
 }
 
 /// Something that learns a [`ResidualActor`] and a [`CriticSet`] from batches.

@@ -163,7 +163,8 @@ impl<W: std::io::Write> MetricsSink for CsvMetrics<W> {
         match &r.update {
             Some(u) => {
                 row.extend(u.critic_loss.iter().map(f64::to_string));
-                row.extend([u.actor_loss, u.alpha, u.entropy].map(|x| x.to_string()));
+                row.push(u.actor_loss.to_string());
+                row.extend([u.alpha, u.entropy].map(opt));
             }
             None => row.extend(std::iter::repeat_n(String::new(), self.k + 3)),
         }

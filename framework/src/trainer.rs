@@ -265,6 +265,7 @@ fn mean_stats(v: &[UpdateStats]) -> Option<UpdateStats> {
     let n = v.len() as f64;
     let mut out = UpdateStats {
         critic_loss: vec![0.0; first.critic_loss.len()],
+        entropy: first.entropy.map(|_| 0.0),
         ..Default::default()
     };
     for s in v {
@@ -272,9 +273,11 @@ fn mean_stats(v: &[UpdateStats]) -> Option<UpdateStats> {
             *o += c / n;
         }
         out.actor_loss += s.actor_loss / n;
-        out.entropy += s.entropy / n;
+        if let (Some(o), Some(e)) = (out.entropy.as_mut(), s.entropy) {
+            *o += e / n;
+        }
     }
-    out.alpha = v.last().map_or(0.0, |s| s.alpha);
+    out.alpha = v.last().and_then(|s| s.alpha);
     Some(out)
 }
 

@@ -232,3 +232,69 @@ fn the_model_base_reads_the_scenario_from_the_context() {
     assert!(matches!(err, ModelBaseError::Context(_)), "{err}");
     assert!(err.to_string().contains("Current"), "{err}");
 }
+
+/// The IEEE 1547-2018 Category B curve at its corners and between them, and the droop
+/// base reading each device's own bus voltage from the observation.
+#[test]
+fn the_droop_base_follows_the_ieee_1547_curve() {
+    use rdrl::{BaseInput, BasePolicy};
+    use vvc::environment::{DroopBase, VoltVarCurve};
+    let c = VoltVarCurve::ieee1547_category_b();
+    for (v, q) in [
+        (0.85, 0.44),
+        (0.92, 0.44),
+        (0.95, 0.22),
+        (0.98, 0.0),
+        (1.0, 0.0),
+        (1.02, 0.0),
+        (1.05, -0.22),
+        (1.08, -0.44),
+        (1.2, -0.44),
+    ] {
+        assert!(
+            (c.q_per_s(v) - q).abs() < 1e-12,
+            "Q({v}) = {} not {q}",
+            c.q_per_s(v)
+        );
+    }
+    let mut bad = c;
+    bad.v_pu = [0.98, 0.92, 1.02, 1.08];
+    assert!(bad.validate().unwrap_err().contains("V1 < V2"));
+    bad = c;
+    bad.q_per_s[0] = 1.5;
+    assert!(bad.validate().is_err());
+
+    // case33bw: IB-ERs (S = 2.5 MVA, |Q| ≤ 2) and an SVG (S = |Q| ≤ 2 MVAr).
+    let (net, devices) = setup("case33bw");
+    let n = net.n_bus();
+    let mut base = DroopBase::new(c, n, &devices).unwrap();
+    let m = devices.len();
+    let mut obs = vec![1.0f32; 3 * n + m];
+    for (k, &i) in devices.bus_indices().iter().enumerate() {
+        obs[2 * n + i] = [0.90, 0.95, 1.05, 1.10][k % 4];
+    }
+    let mut q = vec![0.0f32; m];
+    let e = env("case33bw", 0);
+    base.base_action(&BaseInput::new(&obs, e.action_space()), &mut q)
+        .unwrap();
+    for (k, d) in devices.devices().iter().enumerate() {
+        let s = (d.q_max_mvar.powi(2) + d.p_max_mw.powi(2)).sqrt();
+        let want = (s * [0.44, 0.22, -0.22, -0.44][k % 4]).clamp(-d.q_max_mvar, d.q_max_mvar);
+        assert!(
+            (f64::from(q[k]) - want).abs() < 1e-5,
+            "device {k}: {} vs {want}",
+            q[k]
+        );
+    }
+    let ib_er = devices
+        .devices()
+        .iter()
+        .position(|d| d.p_max_mw > 0.0)
+        .unwrap();
+    assert!((s_of(&devices, ib_er) - 2.5).abs() < 1e-12);
+}
+
+fn s_of(devices: &DeviceSet, k: usize) -> f64 {
+    let d = devices.devices()[k];
+    (d.q_max_mvar.powi(2) + d.p_max_mw.powi(2)).sqrt()
+}

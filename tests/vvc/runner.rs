@@ -4,7 +4,9 @@
 use std::path::PathBuf;
 
 use vvc::experiment::run::{DayRow, StepRow};
-use vvc::experiment::{run, write_report, Method, Preset, RunConfig, RunContext, RunError};
+use vvc::experiment::{
+    run, write_report, BaseKind, Method, Preset, RunConfig, RunContext, RunError,
+};
 
 /// A small, fast configuration: 2 days, learning from step 96, small networks.
 fn small(method: Method) -> RunConfig {
@@ -43,11 +45,24 @@ fn every_method_runs_and_rdrl_starts_at_its_base() {
         Method::Mbo,
         Method::Ambo,
         Method::Drl,
-        Method::Rdrl { lambda: 0.5 },
-        Method::Rdrl { lambda: 1.0 },
+        Method::Rdrl {
+            lambda: 0.5,
+            base: BaseKind::Ambo,
+        },
+        Method::Rdrl {
+            lambda: 1.0,
+            base: BaseKind::Ambo,
+        },
         Method::Brdrl {
             lambda1: 0.5,
             lambda2: 0.2,
+            base: BaseKind::Ambo,
+        },
+        Method::Droop,
+        Method::Brdrl {
+            lambda1: 0.5,
+            lambda2: 0.2,
+            base: BaseKind::Droop,
         },
     ];
     let mut days = Vec::new();
@@ -109,9 +124,21 @@ fn every_method_runs_and_rdrl_starts_at_its_base() {
         "rdrl-l0.5",
         "rdrl-l1",
         "brdrl-l0.5-0.2",
+        "droop",
+        "rdrl-droop-l0.5",
+        "brdrl-droop-l0.5-0.2",
     ] {
         assert!(md.contains(&format!("| {label} |")), "report lists {label}");
     }
+    // The droop's curve is part of its resolved configuration (IEEE 1547 Category B).
+    let droop_cfg = std::fs::read_to_string(dir.join("case33bw-droop-s7-d2/config.toml")).unwrap();
+    assert!(
+        droop_cfg.contains("[droop]") && droop_cfg.contains("0.92"),
+        "{droop_cfg}"
+    );
+    let ambo_cfg =
+        std::fs::read_to_string(dir.join("case33bw-rdrl-l0.5-s7-d2/config.toml")).unwrap();
+    assert!(!ambo_cfg.contains("droop"), "{ambo_cfg}");
     assert!(files.figures.len() >= 5);
     // 2-day runs are not the paper's 300: its reductions are not printed beside them.
     assert!(md.contains("not comparable"), "{md}");
@@ -143,7 +170,10 @@ fn same_seed_same_results_and_resume_after_interruption() {
         progress: &|_| {},
         checkpoint_every_s: 0.0,
     };
-    let cfg = small(Method::Rdrl { lambda: 0.5 });
+    let cfg = small(Method::Rdrl {
+        lambda: 0.5,
+        base: BaseKind::Ambo,
+    });
     let run_dir = dir.join(cfg.name());
     let first = run(&cfg, &ctx).unwrap();
     let steps = std::fs::read(run_dir.join("steps.csv")).unwrap();
@@ -196,6 +226,7 @@ fn same_seed_same_results_and_resume_after_interruption() {
     let boost = small(Method::Brdrl {
         lambda1: 0.5,
         lambda2: 0.2,
+        base: BaseKind::Ambo,
     });
     let err = run(&boost, &ctx).unwrap_err().to_string();
     assert!(err.contains("action box"), "{err}");
@@ -211,6 +242,7 @@ fn shards_partition_the_grid_and_model_based_units_come_first() {
         preset: Preset::Paper,
         days: None,
         sweep: true,
+        droop: false,
         profile: None,
         devices: None,
     };

@@ -616,8 +616,8 @@ impl Learner for Sac {
         Ok(UpdateStats {
             critic_loss: p.critic_loss,
             actor_loss: p.actor_loss,
-            alpha: f64::from(self.alpha),
-            entropy: p.entropy,
+            alpha: Some(f64::from(self.alpha)),
+            entropy: Some(p.entropy),
         })
     }
 

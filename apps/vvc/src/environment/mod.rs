@@ -12,6 +12,7 @@
 //! One episode is the configured day range (96 steps a day), truncated at its end.
 
 mod base;
+mod droop;
 
 use std::sync::Arc;
 
@@ -22,6 +23,7 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 pub use base::{ActionTable, ModelBase, ModelBaseError, TableRow};
+pub use droop::{DroopBase, VoltVarCurve};
 
 use crate::device::{DeviceSet, Scenario};
 use crate::network::Network;

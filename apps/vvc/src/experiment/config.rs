@@ -8,12 +8,47 @@ use rdrl::trainer::TrainConfig;
 use serde::{Deserialize, Serialize};
 
 use crate::device::Device;
-use crate::environment::EnvConfig;
+use crate::environment::{EnvConfig, VoltVarCurve};
 use crate::opf::OpfConfig;
 
 use super::provenance::Provenance;
 
-/// The methods compared in the paper.
+/// The base policy a residual method learns on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum BaseKind {
+    /// AMBO: the OPF on the approximate network (the paper's).
+    #[default]
+    Ambo,
+    /// The IEEE 1547 Volt-Var droop: no network model at all.
+    Droop,
+}
+
+impl BaseKind {
+    /// Whether this is the paper's base (then it is left out of run names and files).
+    pub fn is_ambo(&self) -> bool {
+        *self == BaseKind::Ambo
+    }
+
+    /// Parses `ambo` or `droop`.
+    pub fn parse(name: &str) -> Result<BaseKind, String> {
+        match name {
+            "ambo" => Ok(BaseKind::Ambo),
+            "droop" => Ok(BaseKind::Droop),
+            other => Err(format!("unknown base `{other}` (ambo, droop)")),
+        }
+    }
+
+    /// `""` for AMBO, `"-droop"` for the droop: the label infix of a residual method.
+    fn infix(&self) -> &'static str {
+        match self {
+            BaseKind::Ambo => "",
+            BaseKind::Droop => "-droop",
+        }
+    }
+}
+
+/// The methods compared in the paper, and the droop base beside them.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum Method {
@@ -21,12 +56,17 @@ pub enum Method {
     Mbo,
     /// Model-based optimisation on the approximate network (branch r, x scaled).
     Ambo,
+    /// The IEEE 1547 Volt-Var droop of every device (`RunConfig::droop`), model-free.
+    Droop,
     /// Plain two-critic SAC: base at the centre of the box (Q = 0), `λ = 1`.
     Drl,
-    /// Residual DRL on the AMBO base with residual scale `λ` (RDRL-E is `λ = 1`).
+    /// Residual DRL on a base (AMBO unless said) with residual scale `λ` (RDRL-E is `λ = 1`).
     Rdrl {
         /// Residual scale `λ ∈ (0, 1]`: `δ = λ (hi − lo) / 2`.
         lambda: f64,
+        /// The base (AMBO, the paper's, is not written).
+        #[serde(default, skip_serializing_if = "BaseKind::is_ambo")]
+        base: BaseKind,
     },
     /// Boosting: a second residual stage of scale `lambda2` on a stored RDRL of scale `lambda1`.
     Brdrl {
@@ -34,6 +74,9 @@ pub enum Method {
         lambda1: f64,
         /// Scale of the boosting stage.
         lambda2: f64,
+        /// The first stage's base (AMBO, the paper's, is not written).
+        #[serde(default, skip_serializing_if = "BaseKind::is_ambo")]
+        base: BaseKind,
     },
 }
 
@@ -43,36 +86,56 @@ impl Method {
         match self {
             Method::Mbo => "mbo".into(),
             Method::Ambo => "ambo".into(),
+            Method::Droop => "droop".into(),
             Method::Drl => "drl".into(),
-            Method::Rdrl { lambda } => format!("rdrl-l{lambda}"),
-            Method::Brdrl { lambda1, lambda2 } => format!("brdrl-l{lambda1}-{lambda2}"),
+            Method::Rdrl { lambda, base } => format!("rdrl{}-l{lambda}", base.infix()),
+            Method::Brdrl {
+                lambda1,
+                lambda2,
+                base,
+            } => format!("brdrl{}-l{lambda1}-{lambda2}", base.infix()),
         }
     }
 
     /// Whether the method trains a learner.
     pub fn learns(&self) -> bool {
-        !matches!(self, Method::Mbo | Method::Ambo)
+        !matches!(self, Method::Mbo | Method::Ambo | Method::Droop)
     }
 
-    /// Parses `mbo`, `ambo`, `drl`, `rdrl` (λ = `lambda`), `rdrl-e` (λ = 1) or `brdrl`
-    /// (λ1 = `lambda`, λ2 = `lambda2`).
-    pub fn parse(name: &str, lambda: f64, lambda2: f64) -> Result<Method, String> {
+    /// The base a residual method learns on (`None` for the others).
+    pub fn base(&self) -> Option<BaseKind> {
+        match *self {
+            Method::Rdrl { base, .. } | Method::Brdrl { base, .. } => Some(base),
+            _ => None,
+        }
+    }
+
+    /// Parses `mbo`, `ambo`, `droop`, `drl`, `rdrl` (λ = `lambda`), `rdrl-e` (λ = 1) or
+    /// `brdrl` (λ1 = `lambda`, λ2 = `lambda2`); residual methods learn on `base`.
+    pub fn parse(name: &str, lambda: f64, lambda2: f64, base: BaseKind) -> Result<Method, String> {
         let m = match name {
             "mbo" => Method::Mbo,
             "ambo" => Method::Ambo,
+            "droop" => Method::Droop,
             "drl" => Method::Drl,
-            "rdrl" => Method::Rdrl { lambda },
-            "rdrl-e" => Method::Rdrl { lambda: 1.0 },
+            "rdrl" => Method::Rdrl { lambda, base },
+            "rdrl-e" => Method::Rdrl { lambda: 1.0, base },
             "brdrl" => Method::Brdrl {
                 lambda1: lambda,
                 lambda2,
+                base,
             },
             other => {
                 return Err(format!(
-                    "unknown method `{other}` (mbo, ambo, drl, rdrl, rdrl-e, brdrl)"
+                    "unknown method `{other}` (mbo, ambo, droop, drl, rdrl, rdrl-e, brdrl)"
                 ))
             }
         };
+        if m.base().is_none() && base != BaseKind::Ambo {
+            return Err(format!(
+                "--base applies to rdrl, rdrl-e and brdrl, not {name}"
+            ));
+        }
         m.validate()?;
         Ok(m)
     }
@@ -87,8 +150,10 @@ impl Method {
             }
         };
         match *self {
-            Method::Rdrl { lambda } => check("lambda", lambda),
-            Method::Brdrl { lambda1, lambda2 } => {
+            Method::Rdrl { lambda, .. } => check("lambda", lambda),
+            Method::Brdrl {
+                lambda1, lambda2, ..
+            } => {
                 check("lambda1", lambda1)?;
                 check("lambda2", lambda2)
             }
@@ -132,6 +197,10 @@ pub struct RunConfig {
     /// paper's, `TrainConfig::rdrl_paper`, for what a file leaves out).
     #[serde(default = "TrainConfig::rdrl_paper")]
     pub train: TrainConfig,
+    /// The Volt-Var curve of the droop base (methods on it only; the resolved
+    /// configuration of such a run states it, IEEE 1547 Category B unless given).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub droop: Option<VoltVarCurve>,
     /// Device placements; `None` takes the paper's for an embedded case.
     #[serde(default)]
     pub devices: Option<Vec<Device>>,
@@ -158,6 +227,7 @@ impl RunConfig {
             opf: OpfConfig::default(),
             sac: SacConfig::rdrl_paper(),
             train: TrainConfig::rdrl_paper(),
+            droop: None,
             devices: None,
             profile: None,
             provenance: None,
@@ -215,6 +285,16 @@ impl RunConfig {
                 self.env.first_day
             ));
         }
+        match (&self.droop, self.uses_droop()) {
+            (Some(curve), true) => curve.validate()?,
+            (Some(_), false) => {
+                return Err(format!(
+                    "droop is set, but {} does not use the droop base",
+                    self.method.label()
+                ))
+            }
+            (None, _) => {}
+        }
         if self.train.test_every != 1 {
             return Err(format!(
                 "train.test_every = {}: the runner records the test action of every step (its test columns would otherwise hold training rewards); it must be 1",
@@ -224,11 +304,19 @@ impl RunConfig {
         Ok(())
     }
 
+    /// Whether the method acts with (or on) the droop base.
+    pub fn uses_droop(&self) -> bool {
+        self.method == Method::Droop || self.method.base() == Some(BaseKind::Droop)
+    }
+
     /// The configuration of the RDRL run a BRDRL run boosts (same everything, `λ1`).
     pub fn first_stage(&self) -> Option<RunConfig> {
         match self.method {
-            Method::Brdrl { lambda1, .. } => Some(RunConfig {
-                method: Method::Rdrl { lambda: lambda1 },
+            Method::Brdrl { lambda1, base, .. } => Some(RunConfig {
+                method: Method::Rdrl {
+                    lambda: lambda1,
+                    base,
+                },
                 ..self.clone()
             }),
             _ => None,

@@ -2,7 +2,8 @@
 //! parallel on one machine (`--jobs`) or spread over many (`--shard K/N`).
 //!
 //! Per case and seed the grid holds MBO, AMBO, DRL, RDRL (`λ = 0.5`), RDRL-E (`λ = 1`)
-//! and BRDRL (`λ1 = 0.5`, `λ2 = 0.2`); with the sweep, RDRL for `λ = 0.1 … 1.0` (RDRL-E is
+//! and BRDRL (`λ1 = 0.5`, `λ2 = 0.2`); with `droop`, the IEEE 1547 droop and RDRL/BRDRL on
+//! it (last, so they shift no other unit between shards); with the sweep, RDRL for `λ = 0.1 … 1.0` (RDRL-E is
 //! `λ = 1`) and BRDRL on each of them. A BRDRL run and the RDRL it boosts form one unit,
 //! so a unit never waits on another. Model-based units come first: they also fill the
 //! action cache that the residual methods read.
@@ -10,7 +11,7 @@
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
-use super::config::{Method, RunConfig};
+use super::config::{BaseKind, Method, RunConfig};
 use super::preset::Preset;
 use super::run::{run, RunContext, RunError, RunSummary};
 use crate::device::Device;
@@ -29,6 +30,9 @@ pub struct GridSpec {
     pub days: Option<usize>,
     /// Include the λ sweep (0.1 … 1.0) of RDRL and BRDRL.
     pub sweep: bool,
+    /// Include the droop base alone and RDRL (λ = 0.5) and BRDRL (λ2 = 0.2) on it, after
+    /// every other unit (so adding them moves no other unit between shards).
+    pub droop: bool,
     /// A profile CSV instead of the embedded one.
     pub profile: Option<String>,
     /// Device placements for every case (`None`: the paper's, for embedded feeders only).
@@ -86,13 +90,21 @@ pub fn units(spec: &GridSpec) -> Vec<Unit> {
             if !spec.sweep {
                 // RDRL-E (λ = 1) for the reduced-action-space comparison; the sweep has it.
                 learning.push(Unit {
-                    runs: vec![cfg(case, Method::Rdrl { lambda: 1.0 }, seed)],
+                    runs: vec![cfg(
+                        case,
+                        Method::Rdrl {
+                            lambda: 1.0,
+                            base: BaseKind::Ambo,
+                        },
+                        seed,
+                    )],
                 });
             }
             for &lambda in &lambdas {
                 let boost = Method::Brdrl {
                     lambda1: lambda,
                     lambda2: 0.2,
+                    base: BaseKind::Ambo,
                 };
                 learning.push(Unit {
                     runs: vec![cfg(case, boost, seed)],
@@ -101,6 +113,23 @@ pub fn units(spec: &GridSpec) -> Vec<Unit> {
         }
     }
     model_based.extend(learning);
+    if spec.droop {
+        for case in &spec.cases {
+            for &seed in &spec.seeds {
+                let boost = Method::Brdrl {
+                    lambda1: 0.5,
+                    lambda2: 0.2,
+                    base: BaseKind::Droop,
+                };
+                model_based.push(Unit {
+                    runs: vec![cfg(case, Method::Droop, seed)],
+                });
+                model_based.push(Unit {
+                    runs: vec![cfg(case, boost, seed)],
+                });
+            }
+        }
+    }
     // A case or seed named twice gives the same runs twice: keep the first of each.
     let mut units = Vec::with_capacity(model_based.len());
     for u in model_based {

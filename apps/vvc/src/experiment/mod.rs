@@ -11,7 +11,7 @@ pub mod provenance;
 pub mod report;
 pub mod run;
 
-pub use config::{Method, RunConfig};
+pub use config::{BaseKind, Method, RunConfig};
 pub use grid::{execute, parse_shard, shard, units, GridSpec, Unit};
 pub use preset::Preset;
 pub use provenance::Provenance;

@@ -7,7 +7,8 @@ use serde::{Deserialize, Serialize};
 use super::config::{Method, RunConfig};
 
 /// A named set of run settings.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "kebab-case")]
 pub enum Preset {
     /// The paper: 300 training days, hidden [512, 512], batch 128, 4 updates per step,

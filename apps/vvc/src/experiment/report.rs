@@ -10,7 +10,7 @@ use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use super::config::Method;
+use super::config::{BaseKind, Method};
 use super::io::{write_atomic, IoError};
 use super::plot::{line_chart, Chart, Series};
 use super::run::{DayRow, RunSummary, FINAL_DAYS};
@@ -26,10 +26,15 @@ pub fn paper_reduction(case: &str, method: &Method) -> Option<f64> {
         .iter()
         .position(|c| *c == case)?;
     match method {
-        Method::Rdrl { lambda } if *lambda == 0.5 => Some([0.44, 0.50, 0.75][k]),
-        Method::Brdrl { lambda1, lambda2 } if *lambda1 == 0.5 && *lambda2 == 0.2 => {
-            Some([0.81, 0.80, 0.78][k])
-        }
+        Method::Rdrl {
+            lambda,
+            base: BaseKind::Ambo,
+        } if *lambda == 0.5 => Some([0.44, 0.50, 0.75][k]),
+        Method::Brdrl {
+            lambda1,
+            lambda2,
+            base: BaseKind::Ambo,
+        } if *lambda1 == 0.5 && *lambda2 == 0.2 => Some([0.81, 0.80, 0.78][k]),
         _ => None,
     }
 }
@@ -177,10 +182,14 @@ pub fn write_report(dir: &Path) -> Result<ReportFiles, ReportError> {
             Method::Mbo,
             Method::Ambo,
             Method::Drl,
-            Method::Rdrl { lambda: 0.5 },
+            Method::Rdrl {
+                lambda: 0.5,
+                base: BaseKind::Ambo,
+            },
             Method::Brdrl {
                 lambda1: 0.5,
                 lambda2: 0.2,
+                base: BaseKind::Ambo,
             },
         ]
         .iter()
@@ -266,8 +275,14 @@ pub fn write_report(dir: &Path) -> Result<ReportFiles, ReportError> {
             )?;
             let e_cmp: Vec<Series> = [
                 Method::Drl,
-                Method::Rdrl { lambda: 1.0 },
-                Method::Rdrl { lambda: 0.5 },
+                Method::Rdrl {
+                    lambda: 1.0,
+                    base: BaseKind::Ambo,
+                },
+                Method::Rdrl {
+                    lambda: 0.5,
+                    base: BaseKind::Ambo,
+                },
             ]
             .iter()
             .filter_map(find)
@@ -284,11 +299,18 @@ pub fn write_report(dir: &Path) -> Result<ReportFiles, ReportError> {
                 let mut pts: Vec<(f64, f64)> = results
                     .iter()
                     .filter_map(|r| match (r.method, boost) {
-                        (Method::Rdrl { lambda }, false) => Some((lambda, r)),
+                        (
+                            Method::Rdrl {
+                                lambda,
+                                base: BaseKind::Ambo,
+                            },
+                            false,
+                        ) => Some((lambda, r)),
                         (
                             Method::Brdrl {
                                 lambda1,
                                 lambda2: 0.2,
+                                base: BaseKind::Ambo,
                             },
                             true,
                         ) => Some((lambda1, r)),
@@ -317,7 +339,13 @@ pub fn write_report(dir: &Path) -> Result<ReportFiles, ReportError> {
         let mut critic: Vec<(f64, f64, f64)> = results
             .iter()
             .filter_map(|r| match (r.method, r.final_critic_loss) {
-                (Method::Rdrl { lambda }, (Some(p), Some(v))) => Some((lambda, p, v)),
+                (
+                    Method::Rdrl {
+                        lambda,
+                        base: BaseKind::Ambo,
+                    },
+                    (Some(p), Some(v)),
+                ) => Some((lambda, p, v)),
                 _ => None,
             })
             .collect();
@@ -355,21 +383,31 @@ fn color_of(m: &Method) -> usize {
         Method::Mbo => 0,
         Method::Ambo => 1,
         Method::Drl => 2,
-        Method::Rdrl { lambda: 1.0 } => 5,
+        Method::Rdrl { lambda: 1.0, .. } => 5,
         Method::Rdrl { .. } => 3,
         Method::Brdrl { .. } => 4,
+        Method::Droop => 6,
     }
 }
 
-/// Table order: MBO, AMBO, DRL, RDRL by λ, BRDRL by λ1.
+/// Table order: MBO, AMBO, DRL, RDRL by λ, BRDRL by λ1; then the droop, RDRL and BRDRL on it.
 fn rank(m: &Method) -> f64 {
-    match *m {
-        Method::Mbo => 0.0,
-        Method::Ambo => 1.0,
-        Method::Drl => 2.0,
-        Method::Rdrl { lambda } => 3.0 + lambda / 2.0,
-        Method::Brdrl { lambda1, lambda2 } => 4.0 + lambda1 / 2.0 + lambda2 / 100.0,
-    }
+    let on_droop = if m.base() == Some(BaseKind::Droop) {
+        10.0
+    } else {
+        0.0
+    };
+    on_droop
+        + match *m {
+            Method::Mbo => 0.0,
+            Method::Ambo => 1.0,
+            Method::Drl => 2.0,
+            Method::Rdrl { lambda, .. } => 3.0 + lambda / 2.0,
+            Method::Brdrl {
+                lambda1, lambda2, ..
+            } => 4.0 + lambda1 / 2.0 + lambda2 / 100.0,
+            Method::Droop => 12.0,
+        }
 }
 
 /// Every `*/summary.json` with its `days.csv`.

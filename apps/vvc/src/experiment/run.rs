@@ -22,13 +22,13 @@ use rdrl::{BasePolicy, Checkpoint, ConstantBase, Environment, Learner};
 use serde::{Deserialize, Serialize};
 
 use super::cache::{cached_table, CacheError, TableSpec};
-use super::config::{Method, RunConfig};
+use super::config::{BaseKind, Method, RunConfig};
 use super::io::{write_atomic, write_csv, write_json, FileLock, IoError};
 use super::plot::{line_chart, Chart, Series};
 use super::provenance::Provenance;
 use crate::case::load_case;
 use crate::device::{paper_default_devices, DeviceSet};
-use crate::environment::{reward_total, ActionTable, ModelBase, VvcEnv};
+use crate::environment::{reward_total, ActionTable, DroopBase, ModelBase, VvcEnv};
 use crate::network::Network;
 use crate::opf::{paper_rx_scale, ModelBasedPolicy, PolicyModel};
 use crate::profile::{Profile, ScenarioConfig, STEPS_PER_DAY};
@@ -236,6 +236,7 @@ pub fn run(cfg: &RunConfig, ctx: &RunContext<'_>) -> Result<RunSummary, RunError
     let started = Instant::now();
     let (rows, rates) = match cfg.method {
         Method::Mbo | Method::Ambo => model_based_rows(&setup, ctx)?,
+        Method::Droop => droop_rows(&setup, ctx)?,
         _ => learning_rows(&setup, ctx, &dir, resume)?,
     };
     let wall_s = started.elapsed().as_secs_f64();
@@ -343,6 +344,9 @@ fn load_setup(cfg: &RunConfig) -> Result<Setup, String> {
         resolved.opf.rx_scale = paper.and_then(paper_rx_scale);
     }
     resolved.devices = Some(specs.clone());
+    if cfg.uses_droop() {
+        resolved.droop = Some(cfg.droop.unwrap_or_default());
+    }
     // The key sees contents, not paths: the case and profile enter through their hashes;
     // a model-based run's key leaves out the learner and training settings it never uses.
     let key_json = if cfg.method.learns() {
@@ -351,6 +355,15 @@ fn load_setup(cfg: &RunConfig) -> Result<Setup, String> {
             profile: None,
             ..resolved.clone()
         })
+    } else if cfg.method == Method::Droop {
+        serde_json::to_string(&(
+            &resolved.method,
+            resolved.seed,
+            &resolved.env,
+            &resolved.opf,
+            &resolved.devices,
+            &resolved.droop,
+        ))
     } else {
         serde_json::to_string(&(
             &resolved.method,
@@ -462,6 +475,116 @@ fn model_based_rows(
     ))
 }
 
+/// The steps of the droop base alone: a closed loop (each step's action depends on the
+/// voltages the previous one left), so it is played through the environment; the
+/// deterministic action is both the training and the test action.
+fn droop_rows(setup: &Setup, ctx: &RunContext<'_>) -> Result<(Vec<StepRow>, Rates), RunError> {
+    let cfg = &setup.resolved;
+    let setup_err = |message: String| RunError::Setup {
+        run: cfg.name(),
+        message,
+    };
+    let mut env = new_env(setup).map_err(setup_err)?;
+    let mut base = droop_base(setup).map_err(setup_err)?;
+    let started = Instant::now();
+    let steps = cfg.train.total_steps as usize;
+    let mut rows = Vec::with_capacity(steps);
+    let mut obs = env
+        .reset(Some(cfg.seed))
+        .map_err(|e| setup_err(e.to_string()))?;
+    let mut action = vec![0.0f32; env.action_space().dim()];
+    for k in 0..steps {
+        base.base_action(&rdrl::BaseInput::from_env(&env, &obs), &mut action)
+            .map_err(|e| setup_err(e.to_string()))?;
+        let st = env.step(&action).map_err(|e| setup_err(e.to_string()))?;
+        let ev = env.last_evaluation().expect("a step evaluates its action");
+        let reward = reward_total(ev.loss_kw, ev.violation, cfg.opf.c_v);
+        rows.push(StepRow {
+            step: k as u64 + 1,
+            day: k / STEPS_PER_DAY,
+            train_loss_kw: ev.loss_kw,
+            train_violation: ev.violation,
+            train_reward: reward,
+            test_loss_kw: ev.loss_kw,
+            test_violation: ev.violation,
+            test_reward: reward,
+            critic_loss_p: None,
+            critic_loss_v: None,
+            alpha: None,
+            entropy: None,
+        });
+        obs = st.obs;
+        if (k + 1) % STEPS_PER_DAY == 0 {
+            (ctx.progress)(STEPS_PER_DAY as u64);
+        }
+    }
+    let rate = steps as f64 / started.elapsed().as_secs_f64().max(1e-9);
+    Ok((
+        rows,
+        Rates {
+            per_phase: (Some(rate), None),
+            resumed_at: None,
+        },
+    ))
+}
+
+/// The environment of a run.
+fn new_env(setup: &Setup) -> Result<VvcEnv, String> {
+    let cfg = &setup.resolved;
+    VvcEnv::new(
+        &setup.net,
+        &setup.devices,
+        &cfg.opf,
+        Arc::clone(&setup.profile),
+        &cfg.env,
+        cfg.seed,
+    )
+    .map_err(|e| e.to_string())
+}
+
+/// The droop base of a run (its resolved curve).
+fn droop_base(setup: &Setup) -> Result<DroopBase, String> {
+    let curve = setup.resolved.droop.unwrap_or_default();
+    DroopBase::new(curve, setup.net.n_bus(), &setup.devices)
+}
+
+/// The base a residual stage learns on: AMBO (the paper's) or the droop.
+enum LearningBase {
+    Ambo(ModelBase),
+    Droop(DroopBase),
+}
+
+/// The failure of a [`LearningBase`].
+#[derive(Debug, thiserror::Error)]
+enum LearningBaseError {
+    #[error(transparent)]
+    Ambo(#[from] crate::environment::ModelBaseError),
+    #[error(transparent)]
+    Droop(#[from] rdrl::BaseDimError),
+}
+
+impl BasePolicy for LearningBase {
+    type Error = LearningBaseError;
+
+    fn action_dim(&self) -> usize {
+        match self {
+            LearningBase::Ambo(b) => b.action_dim(),
+            LearningBase::Droop(b) => b.action_dim(),
+        }
+    }
+
+    fn base_action(
+        &mut self,
+        input: &rdrl::BaseInput<'_>,
+        out: &mut [f32],
+    ) -> Result<(), Self::Error> {
+        match self {
+            LearningBase::Ambo(b) => Ok(b.base_action(input, out)?),
+            LearningBase::Droop(b) => Ok(b.base_action(input, out)?),
+        }
+    }
+}
+
 /// Collects the trainer's per-step records as [`StepRow`]s and times the steps before and
 /// after learning starts.
 struct Recorder {
@@ -508,8 +631,8 @@ impl Recorder {
             test_reward: rec.test_total.unwrap_or(rec.train_total),
             critic_loss_p: cl.first().copied(),
             critic_loss_v: cl.get(1).copied(),
-            alpha: stats.map(|u| u.alpha),
-            entropy: stats.map(|u| u.entropy),
+            alpha: stats.and_then(|u| u.alpha),
+            entropy: stats.and_then(|u| u.entropy),
         });
         if rec.update.is_some() && self.learning_from.is_none() {
             self.learning_from = Some((Instant::now(), self.rows.len() - 1));
@@ -529,15 +652,7 @@ fn learning_rows(
         run: name.clone(),
         message,
     };
-    let mut env = VvcEnv::new(
-        &setup.net,
-        &setup.devices,
-        &cfg.opf,
-        Arc::clone(&setup.profile),
-        &cfg.env,
-        cfg.seed,
-    )
-    .map_err(|e| setup_err(e.to_string()))?;
+    let mut env = new_env(setup).map_err(setup_err)?;
     let space = env.action_space().clone();
     let mut recorder = Recorder {
         rows: Vec::with_capacity(cfg.train.total_steps as usize),
@@ -545,11 +660,16 @@ fn learning_rows(
         resumed_rows: 0,
         learning_from: None,
     };
-    let ambo_base = || -> Result<ModelBase, RunError> {
-        let table = action_table(setup, Method::Ambo, ctx)?;
-        let policy = ModelBasedPolicy::ambo(&setup.net, &setup.devices, &cfg.opf)
-            .map_err(|e| setup_err(e.to_string()))?;
-        Ok(ModelBase::new(policy, Some(table)))
+    let residual_base = |kind: BaseKind| -> Result<LearningBase, RunError> {
+        Ok(match kind {
+            BaseKind::Ambo => {
+                let table = action_table(setup, Method::Ambo, ctx)?;
+                let policy = ModelBasedPolicy::ambo(&setup.net, &setup.devices, &cfg.opf)
+                    .map_err(|e| setup_err(e.to_string()))?;
+                LearningBase::Ambo(ModelBase::new(policy, Some(table)))
+            }
+            BaseKind::Droop => LearningBase::Droop(droop_base(setup).map_err(setup_err)?),
+        })
     };
     let lambda =
         |l: f64| ResidualMap::new(space.clone(), l as f32).map_err(|e| setup_err(e.to_string()));
@@ -564,8 +684,8 @@ fn learning_rows(
             let mut base = ConstantBase::center(&space);
             stage.train(&mut env, &mut base, lambda(1.0)?, &mut recorder)?;
         }
-        Method::Rdrl { lambda: l } => {
-            let mut base = ambo_base()?;
+        Method::Rdrl { lambda: l, base } => {
+            let mut base = residual_base(base)?;
             let map = lambda(l)?;
             let actor = stage.train(&mut env, &mut base, map.clone(), &mut recorder)?;
             let trained = Residual::new(base, actor, map).map_err(|e| setup_err(e.to_string()))?;
@@ -573,11 +693,12 @@ fn learning_rows(
                 .save(dir.join("stage.safetensors"))
                 .map_err(|e| setup_err(e.to_string()))?;
         }
-        Method::Brdrl { lambda2, .. } => {
+        Method::Brdrl { lambda2, base, .. } => {
             let first = cfg.first_stage().expect("a boost has a first stage");
             let path = ctx.out_dir.join(first.name()).join("stage.safetensors");
-            let mut base: Residual<ModelBase, GaussianActor> = Residual::load(ambo_base()?, &path)
-                .map_err(|e| setup_err(format!("{}: {e}", path.display())))?;
+            let mut base: Residual<LearningBase, GaussianActor> =
+                Residual::load(residual_base(base)?, &path)
+                    .map_err(|e| setup_err(format!("{}: {e}", path.display())))?;
             if base.map().space() != &space {
                 return Err(setup_err(format!(
                     "{}: the stored stage's action box {:?}..{:?} is not this environment's {:?}..{:?}",
@@ -590,7 +711,9 @@ fn learning_rows(
             }
             stage.train(&mut env, &mut base, lambda(lambda2)?, &mut recorder)?;
         }
-        Method::Mbo | Method::Ambo => unreachable!("model-based methods do not train"),
+        Method::Mbo | Method::Ambo | Method::Droop => {
+            unreachable!("model-based and droop runs do not train")
+        }
     }
     let rates = Rates {
         per_phase: recorder.rates(),

@@ -33,8 +33,13 @@ pub struct Args {
     /// Include the λ sweep 0.1 … 1.0 of RDRL and BRDRL (on by default with `--preset paper`).
     #[arg(long)]
     sweep: Option<bool>,
+    /// Include the IEEE 1547 Volt-Var droop and RDRL (λ = 0.5) and BRDRL (λ2 = 0.2) on it
+    /// (on by default with `--preset paper`).
+    #[arg(long)]
+    droop: Option<bool>,
     /// Run only the units of these methods (comma-separated labels as in run names:
-    /// mbo, ambo, drl, rdrl-l0.5, rdrl-l1, brdrl-l0.5-0.2, …); default all.
+    /// mbo, ambo, drl, rdrl-l0.5, rdrl-l1, brdrl-l0.5-0.2, droop, brdrl-droop-l0.5-0.2, …);
+    /// default all.
     #[arg(long, value_delimiter = ',')]
     methods: Vec<String>,
     /// Run only slice K of N of the grid (1-based, e.g. a Slurm array task); merge with `vvc report`.
@@ -69,6 +74,7 @@ pub fn run_cmd(args: &Args) -> Result<()> {
         preset: args.preset,
         days: args.days,
         sweep: args.sweep.unwrap_or(args.preset == Preset::Paper),
+        droop: args.droop.unwrap_or(args.preset == Preset::Paper),
         profile: args.profile.clone(),
         devices: match &args.devices {
             Some(path) => Some(load_devices(path)?),

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
 use vvc::device::load_devices;
-use vvc::experiment::{run, Method, Preset, RunConfig, RunContext};
+use vvc::experiment::{run, BaseKind, Method, Preset, RunConfig, RunContext};
 
 use crate::progress::Progress;
 
@@ -14,7 +14,7 @@ pub struct Args {
     /// An embedded case (case33bw, case69, case118zh) or a MATPOWER .m file.
     #[arg(long)]
     case: Option<String>,
-    /// mbo, ambo, drl, rdrl, rdrl-e or brdrl [default: rdrl].
+    /// mbo, ambo, droop, drl, rdrl, rdrl-e or brdrl [default: rdrl].
     #[arg(long)]
     method: Option<String>,
     /// Residual scale λ of RDRL, or of BRDRL's first stage [default: 0.5].
@@ -23,6 +23,11 @@ pub struct Args {
     /// Residual scale of BRDRL's boosting stage [default: 0.2].
     #[arg(long)]
     lambda2: Option<f64>,
+    /// The base RDRL and BRDRL learn on: `ambo` (the paper's, OPF on the approximate
+    /// network) or `droop` (the IEEE 1547 Category B Volt-Var curve, no network model)
+    /// [default: ambo].
+    #[arg(long)]
+    base: Option<String>,
     /// Training days (default: the preset's).
     #[arg(long)]
     days: Option<usize>,
@@ -69,6 +74,8 @@ pub fn run_cmd(args: &Args) -> Result<()> {
                 args.method.as_deref().unwrap_or("rdrl"),
                 args.lambda.unwrap_or(0.5),
                 args.lambda2.unwrap_or(0.2),
+                BaseKind::parse(args.base.as_deref().unwrap_or("ambo"))
+                    .map_err(anyhow::Error::msg)?,
             )
             .map_err(anyhow::Error::msg)?;
             RunConfig {
@@ -122,6 +129,7 @@ fn refuse_with_config(args: &Args) -> Result<()> {
         ("--method", args.method.is_some()),
         ("--lambda", args.lambda.is_some()),
         ("--lambda2", args.lambda2.is_some()),
+        ("--base", args.base.is_some()),
         ("--days", args.days.is_some()),
         ("--seed", args.seed.is_some()),
         ("--preset", args.preset.is_some()),
