@@ -314,3 +314,51 @@ fn a_partial_run_configuration_takes_the_papers_settings() {
     .unwrap_err();
     assert!(err.contains("line 5") && err.contains("gamma"), "{err}");
 }
+
+/// The committed paper results regenerate the committed tables (which the book includes)
+/// exactly: `vvc report` on a copy of `results/paper` writes the same `tables.md`.
+#[test]
+fn the_committed_results_regenerate_the_books_tables() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let results = root.join("results/paper");
+    let copy = out_dir("paper-tables");
+    let mut runs = 0;
+    for entry in std::fs::read_dir(&results).unwrap() {
+        let from = entry.unwrap().path();
+        if !from.join("summary.json").is_file() {
+            continue;
+        }
+        let to = copy.join(from.file_name().unwrap());
+        std::fs::create_dir_all(&to).unwrap();
+        for f in ["summary.json", "days.csv", "config.toml"] {
+            std::fs::copy(from.join(f), to.join(f)).unwrap();
+        }
+        runs += 1;
+    }
+    assert!(runs >= 20, "results/paper holds {runs} finished runs");
+    let files = write_report(&copy).unwrap();
+    let regenerated = std::fs::read_to_string(&files.tables).unwrap();
+    let committed = std::fs::read_to_string(results.join("tables.md")).unwrap();
+    assert_eq!(
+        regenerated, committed,
+        "results/paper/tables.md is stale: run `vvc report results/paper` and commit it"
+    );
+    let book = std::fs::read_to_string(root.join("book/src/reproducing.md")).unwrap();
+    assert!(book.contains("{{#include ../../results/paper/tables.md}}"));
+    // The MBO daily loss beside the authors' code, per feeder.
+    for (case, authors) in [
+        ("case33bw", "4.199"),
+        ("case69", "3.355"),
+        ("case118zh", "14.702"),
+    ] {
+        let section = committed
+            .split(&format!("## {case}, 300 days"))
+            .nth(1)
+            .unwrap();
+        assert!(
+            section.contains(&format!("the authors' published code: {authors} MWh")),
+            "{case}"
+        );
+    }
+    std::fs::remove_dir_all(copy).unwrap();
+}

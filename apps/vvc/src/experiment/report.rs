@@ -14,6 +14,7 @@ use super::config::{BaseKind, Method};
 use super::io::{write_atomic, IoError};
 use super::plot::{line_chart, Chart, Series};
 use super::run::{DayRow, RunSummary, FINAL_DAYS};
+use crate::profile::STEPS_PER_DAY;
 
 /// Training days of the paper's runs: its reductions are comparable only with runs this
 /// long (final-[`FINAL_DAYS`]-day window).
@@ -67,11 +68,14 @@ struct Finished {
     days: Vec<DayRow>,
 }
 
-/// All seeds of one method on one case: day-by-day means.
+/// All seeds of one method on one case: day-by-day means, and each seed's final figures.
 struct MethodResult {
     method: Method,
     seeds: usize,
     days: Vec<DayRow>,
+    /// Per seed: `(seed, [final reward, final loss kW, final violation], daily MWh loss of
+    /// days 250–299 when the run has them)`.
+    per_seed: Vec<(u64, [f64; 3], Option<f64>)>,
     steps_per_s: f64,
     steps_per_s_learning: Option<f64>,
     final_critic_loss: (Option<f64>, Option<f64>),
@@ -82,16 +86,80 @@ impl MethodResult {
         self.days.iter().map(|d| (d.day as f64, f(d))).collect()
     }
     fn final_mean(&self, f: fn(&DayRow) -> f64) -> f64 {
-        let k = FINAL_DAYS.min(self.days.len());
-        self.days[self.days.len() - k..].iter().map(f).sum::<f64>() / k as f64
+        final_mean(&self.days, f)
+    }
+    /// Mean ± standard deviation over seeds of final figure `k` (0 reward, 1 loss, 2 violation).
+    fn final_stat(&self, k: usize) -> Stat {
+        Stat::of(self.per_seed.iter().map(|s| s.1[k]))
+    }
+    /// Mean ± std over the seeds both have of `MBO − method` final reward.
+    fn error_vs(&self, mbo: &MethodResult) -> Option<Stat> {
+        let errs: Vec<f64> = self
+            .per_seed
+            .iter()
+            .filter_map(|(seed, f, _)| {
+                mbo.per_seed
+                    .iter()
+                    .find(|m| m.0 == *seed)
+                    .map(|m| m.1[0] - f[0])
+            })
+            .collect();
+        (!errs.is_empty()).then(|| Stat::of(errs.into_iter()))
     }
 }
+
+/// The mean over the final [`FINAL_DAYS`] days (or all days of a shorter run).
+fn final_mean(days: &[DayRow], f: fn(&DayRow) -> f64) -> f64 {
+    let k = FINAL_DAYS.min(days.len());
+    days[days.len() - k..].iter().map(f).sum::<f64>() / k as f64
+}
+
+/// Mean and sample standard deviation (`1/(n − 1)`) of values over seeds.
+#[derive(Debug, Clone, Copy)]
+struct Stat {
+    mean: f64,
+    std: Option<f64>,
+}
+
+impl Stat {
+    fn of(values: impl Iterator<Item = f64>) -> Stat {
+        let v: Vec<f64> = values.collect();
+        let n = v.len();
+        let mean = v.iter().sum::<f64>() / n.max(1) as f64;
+        let std = (n > 1)
+            .then(|| (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt());
+        Stat { mean, std }
+    }
+    /// `mean ± std` with `digits` decimals (`mean` alone for one seed).
+    fn show(&self, digits: usize) -> String {
+        match self.std {
+            Some(s) => format!("{:.digits$} ± {:.digits$}", self.mean, s),
+            None => format!("{:.digits$}", self.mean),
+        }
+    }
+}
+
+/// The MBO daily loss of the authors' published code (pandapower's AC OPF): the daily sum
+/// of the MW loss over 96 steps, days 250–299, mean of 3 seeds, MWh.
+pub fn authors_mbo_daily_loss(case: &str) -> Option<f64> {
+    match case {
+        "case33bw" => Some(4.199),
+        "case69" => Some(3.355),
+        "case118zh" => Some(14.702),
+        _ => None,
+    }
+}
+
+/// Days whose MBO daily loss the authors report (0-based `250..300`).
+const AUTHORS_LOSS_DAYS: std::ops::Range<usize> = 250..300;
 
 /// What [`write_report`] produced.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ReportFiles {
     /// `report.md`.
     pub markdown: PathBuf,
+    /// `tables.md`: the tables alone, which depend only on the runs' files.
+    pub tables: PathBuf,
     /// The SVG figures.
     pub figures: Vec<PathBuf>,
 }
@@ -122,59 +190,19 @@ pub fn write_report(dir: &Path) -> Result<ReportFiles, ReportError> {
         dir.display()
     );
     let mut figures = Vec::new();
+    let mut tables = String::from(TABLES_PREAMBLE);
     for ((case, n_days), methods) in &groups {
         let mut results: Vec<MethodResult> =
             methods.values().map(|runs| merge_seeds(runs)).collect();
         results.sort_by(|a, b| rank(&a.method).total_cmp(&rank(&b.method)));
         let find = |m: &Method| results.iter().find(|r| &r.method == m);
         let mbo = find(&Method::Mbo);
-        let drl = find(&Method::Drl);
         let error = |r: &MethodResult| {
             mbo.map(|m| m.final_mean(|d| d.test_reward) - r.final_mean(|d| d.test_reward))
         };
-        let _ = writeln!(md, "## {case}, {n_days} days\n");
-        let _ = writeln!(
-            md,
-            "| method | seeds | reward/day | loss (kW) | violation/day | reward error | reduction vs DRL | paper | steps/s | steps/s learning |\n|---|---|---|---|---|---|---|---|---|---|"
-        );
-        for r in &results {
-            let err = error(r);
-            let reduction = match (err, drl.and_then(error)) {
-                (Some(e), Some(d))
-                    if d.abs() > 1e-12 && r.method.learns() && r.method != Method::Drl =>
-                {
-                    format!("{:.0}%", 100.0 * (1.0 - e / d))
-                }
-                _ => "–".into(),
-            };
-            let paper = if *n_days == PAPER_DAYS {
-                paper_reduction(case, &r.method)
-                    .map_or("–".into(), |p| format!("{:.0}%", 100.0 * p))
-            } else {
-                "–".into()
-            };
-            let _ = writeln!(
-                md,
-                "| {} | {} | {:.4} | {:.3} | {:.5} | {} | {} | {} | {:.1} | {} |",
-                r.method.label(),
-                r.seeds,
-                r.final_mean(|d| d.test_reward),
-                r.final_mean(|d| d.test_loss_kw),
-                r.final_mean(|d| d.test_violation),
-                err.map_or("–".into(), |e| format!("{e:.4}")),
-                reduction,
-                paper,
-                r.steps_per_s,
-                r.steps_per_s_learning
-                    .map_or("–".into(), |v| format!("{v:.1}"))
-            );
-        }
-        if *n_days != PAPER_DAYS {
-            let _ = writeln!(
-                md,
-                "\nThe paper's reductions are shown only beside {PAPER_DAYS}-day runs (its final-{FINAL_DAYS}-day window after {PAPER_DAYS} training days); these runs are {n_days} days long, so they are not comparable.",
-            );
-        }
+        let t = case_tables(case, *n_days, &results);
+        md.push_str(&t);
+        tables.push_str(&t);
         md.push('\n');
         let stem = format!("{case}-d{n_days}");
         let fig_dir = dir.join("figures");
@@ -374,7 +402,90 @@ pub fn write_report(dir: &Path) -> Result<ReportFiles, ReportError> {
     }
     let markdown = dir.join("report.md");
     write_atomic(&markdown, md.as_bytes())?;
-    Ok(ReportFiles { markdown, figures })
+    let tables_path = dir.join("tables.md");
+    write_atomic(&tables_path, tables.as_bytes())?;
+    Ok(ReportFiles {
+        markdown,
+        tables: tables_path,
+        figures,
+    })
+}
+
+/// What `tables.md` says first (it holds only what follows from the runs' files, so it is
+/// the same on every machine and is what the book includes).
+const TABLES_PREAMBLE: &str = "Means ± sample standard deviation over seeds of the final-50-day daily figures \
+(test action: the deterministic policy on the training state): reward `r_p + c_v r_v` per day, mean loss \
+(kW), voltage violation per day (p.u.); reward error = MBO − method, paired by seed; reduction = 1 − \
+error(method) / error(DRL). Written by `vvc report`.\n\n";
+
+/// The per-case tables: every method's final figures, and the MBO daily loss beside the
+/// authors' code.
+fn case_tables(case: &str, n_days: usize, results: &[MethodResult]) -> String {
+    let mut t = String::new();
+    let find = |m: &Method| results.iter().find(|r| &r.method == m);
+    let mbo = find(&Method::Mbo);
+    let error = |r: &MethodResult| mbo.and_then(|m| r.error_vs(m));
+    let drl_error = find(&Method::Drl).and_then(error);
+    let _ = writeln!(t, "## {case}, {n_days} days\n");
+    let _ = writeln!(
+        t,
+        "| method | seeds | reward/day | loss (kW) | violation/day | reward error | reduction vs DRL | paper | steps/s | steps/s learning |\n|---|---|---|---|---|---|---|---|---|---|"
+    );
+    for r in results {
+        let err = error(r);
+        let reduction = match (err, drl_error) {
+            (Some(e), Some(d))
+                if d.mean.abs() > 1e-12 && r.method.learns() && r.method != Method::Drl =>
+            {
+                format!("{:.0}%", 100.0 * (1.0 - e.mean / d.mean))
+            }
+            _ => "–".into(),
+        };
+        let paper = if n_days == PAPER_DAYS {
+            paper_reduction(case, &r.method).map_or("–".into(), |p| format!("{:.0}%", 100.0 * p))
+        } else {
+            "–".into()
+        };
+        let _ = writeln!(
+            t,
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {:.1} | {} |",
+            r.method.label(),
+            r.seeds,
+            r.final_stat(0).show(4),
+            r.final_stat(1).show(3),
+            r.final_stat(2).show(5),
+            err.map_or("–".into(), |e| e.show(4)),
+            reduction,
+            paper,
+            r.steps_per_s,
+            r.steps_per_s_learning
+                .map_or("–".into(), |v| format!("{v:.1}"))
+        );
+    }
+    if n_days != PAPER_DAYS {
+        let _ = writeln!(
+            t,
+            "\nThe paper's reductions are shown only beside {PAPER_DAYS}-day runs (its final-{FINAL_DAYS}-day window after {PAPER_DAYS} training days); these runs are {n_days} days long, so they are not comparable.",
+        );
+    }
+    let losses: Vec<f64> = mbo
+        .map(|m| m.per_seed.iter().filter_map(|s| s.2).collect())
+        .unwrap_or_default();
+    if let (Some(authors), false) = (authors_mbo_daily_loss(case), losses.is_empty()) {
+        let ours = Stat::of(losses.iter().copied());
+        let _ = writeln!(
+            t,
+            "\nMBO daily loss, days {}–{} (daily sum of the MW loss over 96 steps), {} seed(s): {} MWh; \
+             the authors' published code: {authors} MWh ({:+.2} %).",
+            AUTHORS_LOSS_DAYS.start,
+            AUTHORS_LOSS_DAYS.end - 1,
+            losses.len(),
+            ours.show(4),
+            100.0 * (ours.mean / authors - 1.0)
+        );
+    }
+    t.push('\n');
+    t
 }
 
 /// A fixed palette index per method, the same in every figure.
@@ -481,10 +592,33 @@ fn merge_seeds(runs: &[Finished]) -> MethodResult {
         let v: Vec<f64> = runs.iter().filter_map(|r| f(&r.summary)).collect();
         (v.len() == runs.len()).then(|| v.iter().sum::<f64>() / n)
     };
+    let per_seed = runs
+        .iter()
+        .map(|r| {
+            let f = |g: fn(&DayRow) -> f64| final_mean(&r.days, g);
+            let loss = (r.days.len() >= AUTHORS_LOSS_DAYS.end).then(|| {
+                r.days[AUTHORS_LOSS_DAYS]
+                    .iter()
+                    .map(|d| d.test_loss_kw * STEPS_PER_DAY as f64 / 1e3)
+                    .sum::<f64>()
+                    / AUTHORS_LOSS_DAYS.len() as f64
+            });
+            (
+                r.summary.seed,
+                [
+                    f(|d| d.test_reward),
+                    f(|d| d.test_loss_kw),
+                    f(|d| d.test_violation),
+                ],
+                loss,
+            )
+        })
+        .collect();
     MethodResult {
         method: runs[0].summary.method,
         seeds: runs.len(),
         days,
+        per_seed,
         steps_per_s: runs.iter().map(|r| r.summary.steps_per_s).sum::<f64>() / n,
         steps_per_s_learning: avg_opt(|s| s.steps_per_s_learning),
         final_critic_loss: (
