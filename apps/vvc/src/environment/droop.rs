@@ -37,8 +37,8 @@ impl VoltVarCurve {
     /// Checks finite points, `V1 < V2 ≤ V3 < V4` and `|q| ≤ 1`.
     pub fn validate(&self) -> Result<(), String> {
         let [v1, v2, v3, v4] = self.v_pu;
-        if !self.v_pu.iter().all(|v| v.is_finite() && *v > 0.0) || !(v1 < v2 && v2 <= v3 && v3 < v4)
-        {
+        let ordered = v1 < v2 && v2 <= v3 && v3 < v4;
+        if !(ordered && self.v_pu.iter().all(|v| v.is_finite() && *v > 0.0)) {
             return Err(format!(
                 "droop.v_pu = {:?}: need finite voltages V1 < V2 <= V3 < V4",
                 self.v_pu

@@ -550,7 +550,7 @@ fn droop_base(setup: &Setup) -> Result<DroopBase, String> {
 
 /// The base a residual stage learns on: AMBO (the paper's) or the droop.
 enum LearningBase {
-    Ambo(ModelBase),
+    Ambo(Box<ModelBase>),
     Droop(DroopBase),
 }
 
@@ -666,7 +666,7 @@ fn learning_rows(
                 let table = action_table(setup, Method::Ambo, ctx)?;
                 let policy = ModelBasedPolicy::ambo(&setup.net, &setup.devices, &cfg.opf)
                     .map_err(|e| setup_err(e.to_string()))?;
-                LearningBase::Ambo(ModelBase::new(policy, Some(table)))
+                LearningBase::Ambo(Box::new(ModelBase::new(policy, Some(table))))
             }
             BaseKind::Droop => LearningBase::Droop(droop_base(setup).map_err(setup_err)?),
         })
