@@ -187,7 +187,8 @@ impl<F: FnMut(&[f32], &mut [f32])> BasePolicy for FnBase<F> {
 
 /// A base that falls back to a second one when the first fails (an OPF that does not
 /// converge, a forecast that is missing), counting the failures, instead of aborting a
-/// run: `π_b = primary`, or `fallback` on the steps where `primary` returns an error.
+/// run: `π_b = primary`, or `fallback` on the steps where `primary` returns an error or a
+/// non-finite action.
 ///
 /// ```
 /// use rdrl::{BaseInput, BasePolicy, BoxSpace, ConstantBase, FnBase, WithFallback};
@@ -201,7 +202,7 @@ impl<F: FnMut(&[f32], &mut [f32])> BasePolicy for FnBase<F> {
 /// #     }
 /// # }
 /// let space = BoxSpace::symmetric(1, 1.0)?;
-/// let mut base = WithFallback::new(Flaky, ConstantBase::center(&space));
+/// let mut base = WithFallback::new(Flaky, ConstantBase::center(&space))?;
 /// let mut a = [0.0f32];
 /// base.base_action(&BaseInput::new(&[-1.0], &space), &mut a)?;
 /// assert_eq!((a[0], base.failures()), (0.0, 1));
@@ -216,14 +217,20 @@ pub struct WithFallback<P, F> {
 }
 
 impl<P: BasePolicy, F: BasePolicy> WithFallback<P, F> {
-    /// `primary`, or `fallback` where `primary` fails.
-    pub fn new(primary: P, fallback: F) -> Self {
-        Self {
+    /// `primary`, or `fallback` where `primary` fails; both must act in the same dimension.
+    pub fn new(primary: P, fallback: F) -> Result<Self, BaseDimError> {
+        if primary.action_dim() != fallback.action_dim() {
+            return Err(BaseDimError {
+                expected: primary.action_dim(),
+                got: fallback.action_dim(),
+            });
+        }
+        Ok(Self {
             primary,
             fallback,
             failures: 0,
             last_error: None,
-        }
+        })
     }
 
     /// Steps on which the primary failed so far.

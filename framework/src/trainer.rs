@@ -28,9 +28,13 @@ pub type BoxError = Box<dyn std::error::Error + Send + Sync>;
 
 /// Training-loop settings.
 ///
-/// [`TrainConfig::default`] is the usual off-policy setting (stable-baselines3's SAC with
-/// rl-baselines3-zoo's warm-up): one update of batch 256 per step after 1000 random-policy
+/// [`TrainConfig::default`] is the usual off-policy setting (stable-baselines3's SAC sizes
+/// with rl-baselines3-zoo's warm-up length): one update of batch 256 per step after 1000
 /// steps, a 10⁶-transition buffer; [`TrainConfig::rdrl_paper`] is the RDRL authors'.
+/// Unlike stable-baselines3, which acts uniformly at random before learning starts, the
+/// initial actor acts: a residual stage must start at its base (the actor's output layer
+/// is initialised near zero), so warm-up actions are the base plus the initial policy's
+/// noise.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TrainConfig {
@@ -187,6 +191,10 @@ pub enum TrainError {
         /// Step.
         step: u64,
     },
+    /// The residual map is on another box than the environment's action space (its
+    /// `δ = λ (hi − lo)/2` must be measured on that space).
+    #[error("the residual map's box is not the environment's action space; build it from env.action_space()")]
+    MapSpace,
     /// The environment's action bounds are not inside its action space.
     #[error("step {step}: the environment's action bounds are not inside its action space")]
     Bounds {
@@ -359,6 +367,9 @@ where
                 });
             }
         }
+        if map.space() != env.action_space() {
+            return Err(TrainError::MapSpace);
+        }
         let keep_next = learner.bootstraps();
         let buffer = ReplayBuffer::new(cfg.buffer_capacity, n, m, k, keep_next)
             .map_err(|source| TrainError::Buffer { step: 0, source })?;
@@ -444,6 +455,12 @@ where
     }
 
     /// One environment step `t = steps_done() + 1`: act, test, step, store, update.
+    ///
+    /// An error from the environment, base, actor, map, buffer or learner (and
+    /// [`TrainError::Myopic`] / [`TrainError::Bounds`], found after the environment
+    /// stepped) leaves the loop out of step with its environment: rebuild the trainer (or
+    /// restore a checkpoint). Only callback and metrics errors of
+    /// [`run_with`](Self::run_with) leave it usable.
     pub fn step(&mut self) -> Result<StepRecord, TrainError> {
         let step = self.step + 1;
         let (n, k) = (self.obs.len(), self.spec.len());
@@ -585,7 +602,8 @@ where
     /// evaluate, log or checkpoint through the trainer and stops training early by
     /// returning `ControlFlow::Break(())`. "Every `N` steps" is `rec.step % N == 0`, "each
     /// episode" is `rec.episode_end.is_some()`. A callback error ends the run with
-    /// [`TrainError::Callback`]; the trainer stays usable (call `run_with` again to go on).
+    /// [`TrainError::Callback`] after the sink is flushed; the trainer stays usable (call
+    /// `run_with` again to go on).
     ///
     /// ```
     /// use std::ops::ControlFlow;
@@ -617,17 +635,14 @@ where
         C: FnMut(&Self, &StepRecord) -> Result<ControlFlow<()>, BoxError>,
     {
         while !self.is_finished() {
-            let rec = self.step()?;
-            let step = rec.step;
-            let metrics_err = |source| TrainError::Metrics { step, source };
-            metrics.record(&rec).map_err(metrics_err)?;
-            if let Some(ep) = &rec.episode_end {
-                metrics.record_episode(ep).map_err(metrics_err)?;
-            }
-            let flow =
-                callback(self, &rec).map_err(|source| TrainError::Callback { step, source })?;
-            if flow.is_break() {
-                break;
+            match self.step_recorded(metrics, &mut callback) {
+                Ok(ControlFlow::Continue(())) => {}
+                Ok(ControlFlow::Break(())) => break,
+                Err(e) => {
+                    // Keep what the sink has buffered; the step's error is the one to report.
+                    let _ = metrics.flush();
+                    return Err(e);
+                }
             }
         }
         metrics.flush().map_err(|source| TrainError::Metrics {
@@ -635,6 +650,26 @@ where
             source,
         })?;
         Ok(self.summary())
+    }
+
+    /// One step, recorded in `metrics` and shown to `callback`.
+    fn step_recorded<M, C>(
+        &mut self,
+        metrics: &mut M,
+        callback: &mut C,
+    ) -> Result<ControlFlow<()>, TrainError>
+    where
+        M: MetricsSink,
+        C: FnMut(&Self, &StepRecord) -> Result<ControlFlow<()>, BoxError>,
+    {
+        let rec = self.step()?;
+        let step = rec.step;
+        let metrics_err = |source| TrainError::Metrics { step, source };
+        metrics.record(&rec).map_err(metrics_err)?;
+        if let Some(ep) = &rec.episode_end {
+            metrics.record_episode(ep).map_err(metrics_err)?;
+        }
+        callback(self, &rec).map_err(|source| TrainError::Callback { step, source })
     }
 
     /// Writes the loop's whole state: counters, generator, current observation and base
@@ -674,7 +709,13 @@ where
         let (step, episode, updates): (u64, u64, u64) = ckpt.meta("trainer.counters")?;
         let rng: SeededRng = ckpt.meta("trainer.rng")?;
         let last_update: Option<UpdateStats> = ckpt.meta("trainer.last_update")?;
-        let (episode_len, episode_return): (u64, Vec<f64>) = ckpt.meta("trainer.episode_so_far")?;
+        // Checkpoints written before episode records existed lack the running episode's
+        // sums: the loop resumes exactly, only that episode's record counts from here.
+        let (episode_len, episode_return): (u64, Vec<f64>) =
+            match ckpt.meta("trainer.episode_so_far") {
+                Err(CheckpointError::Missing(_)) => (0, vec![0.0; self.episode_return.len()]),
+                other => other?,
+            };
         if episode_return.len() != self.episode_return.len() {
             return Err(CheckpointError::Invalid {
                 name: "trainer.episode_so_far".into(),

@@ -471,6 +471,13 @@ fn bases_read_the_context_and_actions_respect_per_state_bounds() {
         .base_action(&BaseInput::new(&[0.5], &space), &mut [0.0])
         .unwrap_err();
     assert!(err.to_string().contains("Forecast"), "{err}");
+    // A map on another box than the action space is refused before anything runs.
+    let mut sac = Sac::for_env(&env, small(2)).unwrap();
+    let narrow = ResidualMap::new(BoxSpace::symmetric(1, 0.5).unwrap(), 1.0).unwrap();
+    let err = Trainer::new(&mut env, &mut Planner, &mut sac, &narrow, &short(5))
+        .err()
+        .unwrap();
+    assert!(matches!(err, TrainError::MapSpace), "{err}");
     // Bounds that leave the action space are refused.
     let mut loose = Tank::new(true);
     let mut sac = Sac::for_env(&loose, small(2)).unwrap();

@@ -356,7 +356,7 @@ fn the_committed_results_regenerate_the_books_tables() {
             .nth(1)
             .unwrap();
         assert!(
-            section.contains(&format!("the authors' published code: {authors} MWh")),
+            section.contains(&format!("the authors' published code: {authors} MW")),
             "{case}"
         );
     }

@@ -174,6 +174,10 @@ pub const MAX_DAYS: usize = 100_000;
 
 /// Everything one run needs. `train.total_steps` is derived from `env.days` and
 /// `train.seed` from `seed`.
+///
+/// Read hand-written files with [`RunConfig::from_toml`]: deserialising directly gives the
+/// paper's `sac`/`train` settings only for a *missing* table, and `rdrl`'s generic SAC
+/// defaults for fields a partial table leaves out.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RunConfig {

@@ -73,8 +73,8 @@ struct MethodResult {
     method: Method,
     seeds: usize,
     days: Vec<DayRow>,
-    /// Per seed: `(seed, [final reward, final loss kW, final violation], daily MWh loss of
-    /// days 250–299 when the run has them)`.
+    /// Per seed: `(seed, [final reward, final loss kW, final violation], the daily sum of
+    /// the MW loss over 96 steps, mean of days 250–299, when the run has them)`.
     per_seed: Vec<(u64, [f64; 3], Option<f64>)>,
     steps_per_s: f64,
     steps_per_s_learning: Option<f64>,
@@ -140,7 +140,8 @@ impl Stat {
 }
 
 /// The MBO daily loss of the authors' published code (pandapower's AC OPF): the daily sum
-/// of the MW loss over 96 steps, days 250–299, mean of 3 seeds, MWh.
+/// of the MW loss over 96 steps (MW, not MWh: ×0.25 h for energy), days 250–299, mean of
+/// 3 seeds.
 pub fn authors_mbo_daily_loss(case: &str) -> Option<f64> {
     match case {
         "case33bw" => Some(4.199),
@@ -475,8 +476,8 @@ fn case_tables(case: &str, n_days: usize, results: &[MethodResult]) -> String {
         let ours = Stat::of(losses.iter().copied());
         let _ = writeln!(
             t,
-            "\nMBO daily loss, days {}–{} (daily sum of the MW loss over 96 steps), {} seed(s): {} MWh; \
-             the authors' published code: {authors} MWh ({:+.2} %).",
+            "\nMBO daily loss, days {}–{} (daily sum of the MW loss over 96 steps), {} seed(s): {} MW; \
+             the authors' published code: {authors} MW ({:+.2} %).",
             AUTHORS_LOSS_DAYS.start,
             AUTHORS_LOSS_DAYS.end - 1,
             losses.len(),

@@ -496,6 +496,9 @@ fn droop_rows(setup: &Setup, ctx: &RunContext<'_>) -> Result<(Vec<StepRow>, Rate
     for k in 0..steps {
         base.base_action(&rdrl::BaseInput::from_env(&env, &obs), &mut action)
             .map_err(|e| setup_err(e.to_string()))?;
+        env.action_bounds()
+            .clip(&mut action)
+            .map_err(|e| setup_err(e.to_string()))?;
         let st = env.step(&action).map_err(|e| setup_err(e.to_string()))?;
         let ev = env.last_evaluation().expect("a step evaluates its action");
         let reward = reward_total(ev.loss_kw, ev.violation, cfg.opf.c_v);
