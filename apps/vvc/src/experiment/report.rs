@@ -92,19 +92,37 @@ impl MethodResult {
     fn final_stat(&self, k: usize) -> Stat {
         Stat::of(self.per_seed.iter().map(|s| s.1[k]))
     }
-    /// Mean ± std over the seeds both have of `MBO − method` final reward.
-    fn error_vs(&self, mbo: &MethodResult) -> Option<Stat> {
-        let errs: Vec<f64> = self
-            .per_seed
+    /// `(seed, MBO − method final reward)` for every seed MBO also has.
+    fn errors_by_seed(&self, mbo: &MethodResult) -> Vec<(u64, f64)> {
+        self.per_seed
             .iter()
             .filter_map(|(seed, f, _)| {
                 mbo.per_seed
                     .iter()
                     .find(|m| m.0 == *seed)
-                    .map(|m| m.1[0] - f[0])
+                    .map(|m| (*seed, m.1[0] - f[0]))
             })
+            .collect()
+    }
+    /// Mean ± std over the seeds both have of `MBO − method` final reward.
+    fn error_vs(&self, mbo: &MethodResult) -> Option<Stat> {
+        let errs = self.errors_by_seed(mbo);
+        (!errs.is_empty()).then(|| Stat::of(errs.into_iter().map(|e| e.1)))
+    }
+    /// `1 − Σ e_self / Σ e_other` over the seeds this method, `other` and MBO all have
+    /// (`e` = MBO − method final reward), with the number of those seeds; `None` without
+    /// a common seed or when `other`'s error sums to zero.
+    fn reduction_vs(&self, other: &MethodResult, mbo: &MethodResult) -> Option<(f64, usize)> {
+        let theirs = other.errors_by_seed(mbo);
+        let pairs: Vec<(f64, f64)> = self
+            .errors_by_seed(mbo)
+            .into_iter()
+            .filter_map(|(s, e)| theirs.iter().find(|t| t.0 == s).map(|t| (e, t.1)))
             .collect();
-        (!errs.is_empty()).then(|| Stat::of(errs.into_iter()))
+        let (mine, base): (f64, f64) = pairs
+            .iter()
+            .fold((0.0, 0.0), |acc, p| (acc.0 + p.0, acc.1 + p.1));
+        (!pairs.is_empty() && base.abs() > 1e-12).then(|| (1.0 - mine / base, pairs.len()))
     }
 }
 
@@ -324,6 +342,39 @@ pub fn write_report(dir: &Path) -> Result<ReportFiles, ReportError> {
                 "MBO − method",
                 e_cmp,
             )?;
+            let on_droop: Vec<Series> = [
+                Method::Droop,
+                Method::Rdrl {
+                    lambda: 0.5,
+                    base: BaseKind::Droop,
+                },
+                Method::Brdrl {
+                    lambda1: 0.5,
+                    lambda2: 0.2,
+                    base: BaseKind::Droop,
+                },
+                Method::Ambo,
+                Method::Rdrl {
+                    lambda: 0.5,
+                    base: BaseKind::Ambo,
+                },
+            ]
+            .iter()
+            .filter_map(find)
+            .map(|r| error_curve(r, 0))
+            .collect();
+            if results
+                .iter()
+                .any(|r| r.method.base() == Some(BaseKind::Droop))
+            {
+                draw(
+                    format!("{stem}-droop.svg"),
+                    format!("{case}: residuals on the IEEE 1547 droop and on AMBO"),
+                    "day",
+                    "MBO − method",
+                    on_droop,
+                )?;
+            }
             let sweep = |boost: bool| -> Series {
                 let mut pts: Vec<(f64, f64)> = results
                     .iter()
@@ -417,7 +468,7 @@ pub fn write_report(dir: &Path) -> Result<ReportFiles, ReportError> {
 const TABLES_PREAMBLE: &str = "Means ± sample standard deviation over seeds of the final-50-day daily figures \
 (test action: the deterministic policy on the training state): reward `r_p + c_v r_v` per day, mean loss \
 (kW), voltage violation per day (p.u.); reward error = MBO − method, paired by seed; reduction = 1 − \
-error(method) / error(DRL). Written by `vvc report`.\n\n";
+error(method) / error(DRL) over the seeds both have (`n paired` when fewer than either has). Written by `vvc report`.\n\n";
 
 /// The per-case tables: every method's final figures, and the MBO daily loss beside the
 /// authors' code.
@@ -426,7 +477,7 @@ fn case_tables(case: &str, n_days: usize, results: &[MethodResult]) -> String {
     let find = |m: &Method| results.iter().find(|r| &r.method == m);
     let mbo = find(&Method::Mbo);
     let error = |r: &MethodResult| mbo.and_then(|m| r.error_vs(m));
-    let drl_error = find(&Method::Drl).and_then(error);
+    let drl = find(&Method::Drl);
     let _ = writeln!(t, "## {case}, {n_days} days\n");
     let _ = writeln!(
         t,
@@ -434,11 +485,15 @@ fn case_tables(case: &str, n_days: usize, results: &[MethodResult]) -> String {
     );
     for r in results {
         let err = error(r);
-        let reduction = match (err, drl_error) {
-            (Some(e), Some(d))
-                if d.mean.abs() > 1e-12 && r.method.learns() && r.method != Method::Drl =>
-            {
-                format!("{:.0}%", 100.0 * (1.0 - e.mean / d.mean))
+        let reduction = match (drl, mbo) {
+            (Some(d), Some(m)) if r.method.learns() && r.method != Method::Drl => {
+                r.reduction_vs(d, m).map_or("–".into(), |(red, n)| {
+                    if n < r.seeds.max(d.seeds) {
+                        format!("{:.0}% ({n} paired)", 100.0 * red)
+                    } else {
+                        format!("{:.0}%", 100.0 * red)
+                    }
+                })
             }
             _ => "–".into(),
         };
@@ -485,8 +540,94 @@ fn case_tables(case: &str, n_days: usize, results: &[MethodResult]) -> String {
             100.0 * (ours.mean / authors - 1.0)
         );
     }
+    t.push_str(&case_findings(results));
     t.push('\n');
     t
+}
+
+/// The paper's qualitative claims checked on these runs, one sentence each, for what ran:
+/// the ordering BRDRL < RDRL < DRL of the final reward error, RDRL (and RDRL on the
+/// droop) starting at its base, and how much of the droop's gap to MBO its residuals close.
+fn case_findings(results: &[MethodResult]) -> String {
+    let find = |m: &Method| results.iter().find(|r| &r.method == m);
+    let Some(mbo) = find(&Method::Mbo) else {
+        return String::new();
+    };
+    let rdrl = |base| Method::Rdrl { lambda: 0.5, base };
+    let brdrl = |base| Method::Brdrl {
+        lambda1: 0.5,
+        lambda2: 0.2,
+        base,
+    };
+    let error = |m: &Method| {
+        find(m)
+            .and_then(|r| r.error_vs(mbo))
+            .map(|e| (m.label(), e.mean))
+    };
+    let mut out = String::new();
+    let chain: Vec<(String, f64)> = [brdrl(BaseKind::Ambo), rdrl(BaseKind::Ambo), Method::Drl]
+        .iter()
+        .filter_map(error)
+        .collect();
+    if chain.len() >= 2 {
+        let holds = chain.windows(2).all(|w| w[0].1 < w[1].1);
+        let text: Vec<String> = chain
+            .iter()
+            .enumerate()
+            .map(|(i, (label, e))| {
+                let rel = match chain.get(i + 1) {
+                    Some(next) if *e < next.1 => " <",
+                    Some(_) => " ≥",
+                    None => "",
+                };
+                format!("{label} {e:.4}{rel}")
+            })
+            .collect();
+        let _ = writeln!(
+            out,
+            "\nFinal reward error, the paper's ordering BRDRL < RDRL < DRL: {} — {}.",
+            text.join(" "),
+            if holds { "holds" } else { "does not hold" }
+        );
+    }
+    for (base, residual) in [
+        (Method::Ambo, rdrl(BaseKind::Ambo)),
+        (Method::Droop, rdrl(BaseKind::Droop)),
+    ] {
+        let (Some(b), Some(r)) = (find(&base), find(&residual)) else {
+            continue;
+        };
+        let (Some(b0), Some(r0)) = (b.days.first(), r.days.first()) else {
+            continue;
+        };
+        let _ = writeln!(
+            out,
+            "\n{} starts at its base: day-0 reward {:.4} against {}'s {:.4} ({:+.2} %).",
+            residual.label(),
+            r0.test_reward,
+            base.label(),
+            b0.test_reward,
+            100.0 * (r0.test_reward / b0.test_reward - 1.0)
+        );
+    }
+    if let Some((_, droop)) = error(&Method::Droop) {
+        let closed: Vec<String> = [rdrl(BaseKind::Droop), brdrl(BaseKind::Droop)]
+            .iter()
+            .filter_map(error)
+            .map(|(label, e)| format!("{label} {e:.4} ({:.0} % closed)", 100.0 * (1.0 - e / droop)))
+            .collect();
+        if !closed.is_empty() {
+            let ambo = error(&Method::Ambo).map_or(String::new(), |(_, e)| {
+                format!("; AMBO, with a network model, {e:.4}")
+            });
+            let _ = writeln!(
+                out,
+                "\nWithout a network model: the droop's reward error {droop:.4}, its residuals' {}{ambo}.",
+                closed.join(", ")
+            );
+        }
+    }
+    out
 }
 
 /// A fixed palette index per method, the same in every figure.
@@ -495,6 +636,10 @@ fn color_of(m: &Method) -> usize {
         Method::Mbo => 0,
         Method::Ambo => 1,
         Method::Drl => 2,
+        Method::Rdrl {
+            base: BaseKind::Droop,
+            ..
+        } => 7,
         Method::Rdrl { lambda: 1.0, .. } => 5,
         Method::Rdrl { .. } => 3,
         Method::Brdrl { .. } => 4,
@@ -626,5 +771,105 @@ fn merge_seeds(runs: &[Finished]) -> MethodResult {
             avg_opt(|s| s.final_critic_loss_p),
             avg_opt(|s| s.final_critic_loss_v),
         ),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A method whose seeds ended at the given final rewards, starting at `day0`.
+    fn result(method: Method, finals: &[(u64, f64)], day0: f64) -> MethodResult {
+        let day = |d: usize, r: f64| DayRow {
+            day: d,
+            train_reward: r,
+            test_reward: r,
+            test_loss_kw: 1.0,
+            test_violation: 0.0,
+            critic_loss_p: None,
+            critic_loss_v: None,
+        };
+        MethodResult {
+            method,
+            seeds: finals.len(),
+            days: vec![day(0, day0), day(1, -1.0)],
+            per_seed: finals
+                .iter()
+                .map(|&(s, r)| (s, [r, 1.0, 0.0], None))
+                .collect(),
+            steps_per_s: 1.0,
+            steps_per_s_learning: None,
+            final_critic_loss: (None, None),
+        }
+    }
+
+    const RDRL: Method = Method::Rdrl {
+        lambda: 0.5,
+        base: BaseKind::Ambo,
+    };
+    const BRDRL: Method = Method::Brdrl {
+        lambda1: 0.5,
+        lambda2: 0.2,
+        base: BaseKind::Ambo,
+    };
+
+    #[test]
+    fn reduction_pairs_seeds_and_findings_check_the_papers_ordering() {
+        let mbo = result(Method::Mbo, &[(0, -4.0), (1, -4.2), (2, -4.1)], -4.0);
+        // DRL errors 0.4 (seed 0), 0.2 (seed 1), 1.9 (seed 2); RDRL ran seed 0 only.
+        let drl = result(Method::Drl, &[(0, -4.4), (1, -4.4), (2, -6.0)], -20.0);
+        let rdrl = result(RDRL, &[(0, -4.1)], -4.5);
+        // Paired on seed 0: 1 − 0.1 / 0.4 = 75 % (unpaired means would give 1 − 0.1/0.833).
+        let (red, n) = rdrl.reduction_vs(&drl, &mbo).unwrap();
+        assert!((red - 0.75).abs() < 1e-12 && n == 1, "{red} {n}");
+        let ambo = result(Method::Ambo, &[(0, -4.3)], -4.5);
+        let brdrl = result(BRDRL, &[(0, -4.05)], -4.4);
+        let all = [mbo, ambo, drl, rdrl, brdrl];
+        let f = case_findings(&all);
+        assert!(
+            f.contains("brdrl-l0.5-0.2 0.0500 < rdrl-l0.5 0.1000 < drl 0.8333 — holds"),
+            "{f}"
+        );
+        assert!(
+            f.contains("rdrl-l0.5 starts at its base: day-0 reward -4.5000 against ambo's -4.5000 (+0.00 %)"),
+            "{f}"
+        );
+        let table = case_tables("case33bw", PAPER_DAYS, &all);
+        let row = table
+            .lines()
+            .find(|l| l.starts_with("| rdrl-l0.5 |"))
+            .unwrap();
+        assert!(row.contains("| 75% (1 paired) | 44% |"), "{row}");
+        // BRDRL worse than RDRL: the ordering is reported as broken.
+        let [mbo, ambo, drl, rdrl, _] = all;
+        let brdrl = result(BRDRL, &[(0, -4.3)], -4.4);
+        let f = case_findings(&[mbo, ambo, drl, rdrl, brdrl]);
+        assert!(
+            f.contains("brdrl-l0.5-0.2 0.3000 ≥ rdrl-l0.5 0.1000 < drl"),
+            "{f}"
+        );
+        assert!(f.contains("does not hold"), "{f}");
+    }
+
+    #[test]
+    fn findings_say_how_much_of_the_droops_gap_its_residuals_close() {
+        let mbo = result(Method::Mbo, &[(0, -4.0)], -4.0);
+        let droop = result(Method::Droop, &[(0, -6.0)], -6.0);
+        let on_droop = result(
+            Method::Rdrl {
+                lambda: 0.5,
+                base: BaseKind::Droop,
+            },
+            &[(0, -4.5)],
+            -6.0,
+        );
+        let f = case_findings(&[mbo, droop, on_droop]);
+        // error 2.0 → 0.5: three quarters closed.
+        assert!(
+            f.contains("the droop's reward error 2.0000, its residuals' rdrl-droop-l0.5 0.5000 (75 % closed)"),
+            "{f}"
+        );
+        assert!(f.contains("rdrl-droop-l0.5 starts at its base"), "{f}");
+        assert!(!f.contains("ordering"), "no DRL, no ordering: {f}");
     }
 }
