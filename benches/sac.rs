@@ -140,4 +140,41 @@ fn sac_learning_step(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, sac_update, sac_learning_step);
+/// One Adam step over the paper's critic slab (641,026 parameters) in the state a long run
+/// reaches: three quarters of the parameters belong to inactive ReLU units, get a zero
+/// gradient and have first and second moments decaying through the subnormal range (as
+/// 77 % and 66 % of them do in a 300-day DRL run's checkpoint at step 24.9k).
+fn adam_long_run_state(c: &mut Criterion) {
+    const N: usize = 641_026;
+    let mut rng = StdRng::seed_from_u64(3);
+    let dead: Vec<bool> = (0..N).map(|_| rng.gen_bool(0.75)).collect();
+    let grads: Vec<f32> = dead
+        .iter()
+        .map(|&d| if d { 0.0 } else { rng.gen_range(-1e-2..1e-2) })
+        .collect();
+    let moments = |tiny: f32, live: f32| -> Vec<f32> {
+        dead.iter().map(|&d| if d { tiny } else { live }).collect()
+    };
+    let (m1, m2) = (moments(2e-37, 1e-3), moments(2e-37, 1e-6));
+    let params: Vec<f32> = (0..N).map(|_| rng.gen_range(-0.05..0.05)).collect();
+    let mut g = c.benchmark_group("sac");
+    g.sample_size(30)
+        .warm_up_time(Duration::from_secs(2))
+        .measurement_time(Duration::from_secs(8));
+    g.throughput(Throughput::Elements(N as u64));
+    g.bench_function("adam_step_critic_slab_641k_long_run_moments", |bch| {
+        bch.iter_batched_ref(
+            || {
+                let mut opt = rdrl::nn::Adam::new(3e-4, N);
+                opt.set_state(20_000, m1.clone(), m2.clone())
+                    .expect("state");
+                (opt, params.clone())
+            },
+            |(opt, p)| opt.step(p, &grads).expect("step"),
+            criterion::BatchSize::LargeInput,
+        )
+    });
+    g.finish();
+}
+
+criterion_group!(benches, sac_update, sac_learning_step, adam_long_run_state);

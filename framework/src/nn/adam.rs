@@ -9,7 +9,19 @@ use super::NnError;
 /// The moments are two slabs laid out like the parameters, so one step is one pass over
 /// parameters, gradients and moments. Every element is computed with exactly the
 /// expression of dfdx 0.13's CPU kernel ([`dfdx::tensor_ops::AdamConfig::try_update`]), so
-/// the results are bit-identical to it (checked in this module's tests).
+/// the results are bit-identical to it (checked in this module's tests), with one
+/// difference that leaves the parameters unchanged: nothing subnormal is computed.
+///
+/// # Subnormal moments
+///
+/// A parameter whose gradient stays zero (a weight of an inactive ReLU unit: three
+/// quarters of the critics' in a long run) has moments decaying by `β₁`, `β₂` per step
+/// into the subnormal range below `f32::MIN_POSITIVE` ≈ 1.18e-38, where x86 arithmetic
+/// runs 10–100× slower (it made Adam 62 % of a 300-day run's time). So moments are stored
+/// as zero once below `MIN_POSITIVE`, `g²` is taken as zero for `|g| < 2⁻⁶³`, and a step
+/// `lr · m̂ / (√v̂ + ε)` is zero when `|lr · m̂| < MIN_POSITIVE`, i.e. smaller than
+/// `MIN_POSITIVE / ε` ≈ 1.2e-30: half an ulp of any `|θ| > 2⁻⁷⁶` ≈ 1.3e-23, so the
+/// parameter is the same bits as dfdx would make it (tested on a moment decaying to zero).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Adam {
     lr: f64,
@@ -92,8 +104,11 @@ impl Adam {
     }
 }
 
+/// `|g|` below which `g²` would be subnormal (`2⁻⁶³`: `g² < 2⁻¹²⁶ = f32::MIN_POSITIVE`).
+const G_SQUARE_MIN: f32 = 1.0842022e-19;
+
 multiversion! {
-    /// The element update, in the order of dfdx's kernel.
+    /// The element update, in the order of dfdx's kernel (see [`Adam`] on subnormals).
     fn adam_kernel(
         params: &mut [f32],
         grads: &[f32],
@@ -102,15 +117,19 @@ multiversion! {
         k: [f32; 6],
     ) {
         let [b1, b2, c1, c2, lr, eps] = k;
+        // Inputs are zeroed before an operation whose result would be subnormal (a select
+        // after it would still pay for the subnormal arithmetic in every vector lane).
+        let flush = |x: f32, below: f32| if x.abs() < below { 0.0 } else { x };
+        let m_hat_min = f32::MIN_POSITIVE / lr;
         for ((p, g), (m, v)) in params
             .iter_mut()
             .zip(grads)
             .zip(m1.iter_mut().zip(m2.iter_mut()))
         {
             let g = *g;
-            *m = *m * b1 + g * (1.0 - b1);
-            *v = *v * b2 + g.powi(2) * (1.0 - b2);
-            let m_hat = *m * c1;
+            *m = flush(*m * b1 + g * (1.0 - b1), f32::MIN_POSITIVE);
+            *v = flush(*v * b2 + flush(g, G_SQUARE_MIN).powi(2) * (1.0 - b2), f32::MIN_POSITIVE);
+            let m_hat = flush(*m * c1, m_hat_min);
             let v_hat = *v * c2;
             *p -= lr * m_hat / (v_hat.sqrt() + eps);
         }
@@ -155,5 +174,63 @@ mod tests {
         for (a, b) in p.iter().zip(&want) {
             assert_eq!(a.to_bits(), b.to_bits());
         }
+    }
+
+    /// Gradients that stop (an inactive unit), stay tiny or keep going: dfdx's kernel
+    /// drives the stopped ones' moments through the subnormal range, ours stores zeros,
+    /// and the parameters stay bit-identical at every step.
+    #[test]
+    fn moments_never_go_subnormal_and_parameters_match_dfdx_bit_for_bit() {
+        let dev = Cpu::default();
+        let n = 64;
+        let mut p: Vec<f32> = (0..n).map(|i| (i as f32 - 31.5) * 3e-3).collect();
+        let mut pt: Tensor<(usize,), f32, Cpu> = dev.tensor_from_vec(p.clone(), (n,));
+        let cfg = AdamConfig {
+            lr: 1e-4,
+            ..Default::default()
+        };
+        let mut opt = Adam::new(1e-4, n);
+        let (mut m1, mut m2) = (
+            Gradients::<f32, Cpu>::leaky(),
+            Gradients::<f32, Cpu>::leaky(),
+        );
+        let mut dfdx_subnormal = 0usize;
+        for t in 1..=3000usize {
+            let g: Vec<f32> = (0..n)
+                .map(|i| match i % 4 {
+                    // stops after 20 steps (large or small)
+                    0 | 1 if t > 20 => 0.0,
+                    0 => 0.5,
+                    1 => 1e-6,
+                    // tiny for ever (g² below the normal range)
+                    2 => 3e-21 * (i as f32 + 1.0),
+                    // alive, changing sign
+                    _ => ((t * 7 + i) % 13) as f32 * 1e-3 - 6e-3,
+                })
+                .collect();
+            let mut gg = Gradients::<f32, Cpu>::leaky();
+            gg.get_or_alloc_mut(&pt).unwrap().copy_from_slice(&g);
+            let gv = gg.get_or_alloc_mut(&pt).unwrap();
+            let a = m1.get_or_alloc_mut(&pt).unwrap();
+            let b = m2.get_or_alloc_mut(&pt).unwrap();
+            cfg.try_update(t as i32, &mut pt, a, b, gv).unwrap();
+            dfdx_subnormal += a
+                .iter()
+                .chain(b.iter())
+                .filter(|x| x.is_subnormal())
+                .count();
+            opt.step(&mut p, &g).unwrap();
+            let (o1, o2) = opt.moments();
+            assert!(!o1.iter().chain(o2).any(|x| x.is_subnormal()), "step {t}");
+            for (i, (a, b)) in p.iter().zip(&pt.as_vec()).enumerate() {
+                assert_eq!(a.to_bits(), b.to_bits(), "step {t}, parameter {i}");
+            }
+        }
+        assert!(dfdx_subnormal > 1000, "the test reaches subnormal moments");
+        let (o1, _) = opt.moments();
+        assert!(
+            o1.iter().step_by(4).all(|&m| m == 0.0),
+            "stopped moments are zero"
+        );
     }
 }
