@@ -304,6 +304,11 @@ fn a_run_killed_during_learning_resumes_byte_identical() {
     child.kill().unwrap(); // SIGKILL
     child.wait().unwrap();
     assert!(!run_dir.join("summary.json").exists(), "killed mid-run");
+    let earlier: f64 = rdrl::Checkpoint::read(run_dir.join("checkpoint.safetensors"))
+        .unwrap()
+        .meta("run.wall_s")
+        .unwrap();
+    assert!(earlier > 0.0);
 
     assert!(
         train(&killed).status().unwrap().success(),
@@ -312,7 +317,25 @@ fn a_run_killed_during_learning_resumes_byte_identical() {
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(run_dir.join("summary.json")).unwrap())
             .unwrap();
-    assert!(summary["resumed_at_step"].as_u64().unwrap() >= 192);
+    let resumed = summary["resumed_at_step"].as_u64().unwrap();
+    assert!(resumed >= 192);
+    // The rates cover the steps this process ran; the total time adds the killed
+    // process's time up to its checkpoint.
+    let f = |k: &str| summary[k].as_f64().unwrap();
+    let own = (summary["steps"].as_u64().unwrap() - resumed) as f64;
+    assert!(
+        (f("steps_per_s") * f("wall_s") - own).abs() < 1e-6 * own,
+        "{summary}"
+    );
+    assert!(
+        f("total_wall_s") >= f("wall_s") + earlier - 1e-9,
+        "{summary}"
+    );
+    let solo_summary: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(solo.join("case33bw-rdrl-l0.5-s3-d8/summary.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(solo_summary["total_wall_s"], solo_summary["wall_s"]);
     for file in ["days.csv", "steps.csv"] {
         assert_eq!(
             std::fs::read(solo.join("case33bw-rdrl-l0.5-s3-d8").join(file)).unwrap(),

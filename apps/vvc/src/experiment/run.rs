@@ -142,10 +142,18 @@ pub struct RunSummary {
     pub days: usize,
     /// Environment steps.
     pub steps: u64,
-    /// Wall time, seconds (of this run alone, excluding any first stage it needed).
+    /// Wall time of the process that finished the run, seconds (of this run alone,
+    /// excluding any first stage it needed).
     pub wall_s: f64,
-    /// Environment steps per second (model-based methods: the rate at which their action
-    /// table was computed, one OPF solve and one AC evaluation per step).
+    /// Wall time of every process that ran it, seconds: for a resumed run the earlier
+    /// processes' time up to their last checkpoint plus [`Self::wall_s`] (work redone
+    /// after an interruption counts again). `None` when an earlier process did not
+    /// record its time (a checkpoint written before this field existed).
+    #[serde(default)]
+    pub total_wall_s: Option<f64>,
+    /// Environment steps per second of the process that finished the run (its steps over
+    /// [`Self::wall_s`]; model-based methods: the rate at which their action table was
+    /// computed, one OPF solve and one AC evaluation per step).
     pub steps_per_s: f64,
     /// Steps per second before learning starts (environment, base policy, tests).
     pub steps_per_s_before_learning: Option<f64>,
@@ -250,6 +258,13 @@ pub fn run(cfg: &RunConfig, ctx: &RunContext<'_>) -> Result<RunSummary, RunError
         summary.steps_per_s_learning,
     ) = rates.per_phase;
     summary.resumed_at_step = rates.resumed_at;
+    if let Some(resumed) = rates.resumed_at {
+        summary.steps_per_s = (summary.steps - resumed) as f64 / wall_s.max(1e-9);
+    }
+    summary.total_wall_s = match rates.resumed_at {
+        None => Some(wall_s),
+        Some(_) => rates.earlier_wall_s.map(|w| w + wall_s),
+    };
     write_json(&dir.join("summary.json"), &summary)?;
     remove_if_present(&dir.join(CHECKPOINT_FILE))?;
     Ok(summary)
@@ -431,6 +446,8 @@ fn action_table(
 struct Rates {
     per_phase: (Option<f64>, Option<f64>),
     resumed_at: Option<u64>,
+    /// Wall seconds of the earlier processes of a resumed run, when they recorded it.
+    earlier_wall_s: Option<f64>,
 }
 
 /// The steps of a model-based method, read from its action table, and the table's own
@@ -471,6 +488,7 @@ fn model_based_rows(
         Rates {
             per_phase: (rate, None),
             resumed_at: None,
+            earlier_wall_s: None,
         },
     ))
 }
@@ -527,6 +545,7 @@ fn droop_rows(setup: &Setup, ctx: &RunContext<'_>) -> Result<(Vec<StepRow>, Rate
         Rates {
             per_phase: (Some(rate), None),
             resumed_at: None,
+            earlier_wall_s: None,
         },
     ))
 }
@@ -588,6 +607,10 @@ impl BasePolicy for LearningBase {
     }
 }
 
+/// Checkpoint metadata: wall seconds spent on the run up to the checkpoint, over every
+/// process that ran it.
+const WALL_META: &str = "run.wall_s";
+
 /// Collects the trainer's per-step records as [`StepRow`]s and times the steps before and
 /// after learning starts.
 struct Recorder {
@@ -595,6 +618,8 @@ struct Recorder {
     started: Instant,
     /// Rows already present when this process started (a resumed run).
     resumed_rows: usize,
+    /// Wall seconds the earlier processes of a resumed run spent up to its checkpoint.
+    earlier_wall_s: Option<f64>,
     /// Time and row count when the first update was recorded by this process.
     learning_from: Option<(Instant, usize)>,
 }
@@ -661,6 +686,7 @@ fn learning_rows(
         rows: Vec::with_capacity(cfg.train.total_steps as usize),
         started: Instant::now(),
         resumed_rows: 0,
+        earlier_wall_s: None,
         learning_from: None,
     };
     let residual_base = |kind: BaseKind| -> Result<LearningBase, RunError> {
@@ -721,6 +747,7 @@ fn learning_rows(
     let rates = Rates {
         per_phase: recorder.rates(),
         resumed_at: (recorder.resumed_rows > 0).then_some(recorder.resumed_rows as u64),
+        earlier_wall_s: recorder.earlier_wall_s,
     };
     Ok((recorder.rows, rates))
 }
@@ -783,6 +810,7 @@ impl StageRun<'_> {
                 }));
             }
             recorder.resumed_rows = recorder.rows.len();
+            recorder.earlier_wall_s = ckpt.meta::<f64>(WALL_META).ok();
             (self.ctx.progress)(trainer.steps_done());
         }
         let mut last_checkpoint = Instant::now();
@@ -801,6 +829,13 @@ impl StageRun<'_> {
                     .map_err(ckpt_err)?;
                 ckpt.set_meta("run.rows", &recorder.rows)
                     .map_err(ckpt_err)?;
+                let wall = recorder.started.elapsed().as_secs_f64();
+                if let Some(w) = recorder.earlier_wall_s.map(|e| e + wall).or(
+                    // a run started by this process
+                    (recorder.resumed_rows == 0).then_some(wall),
+                ) {
+                    ckpt.set_meta(WALL_META, &w).map_err(ckpt_err)?;
+                }
                 ckpt.write(self.dir.join(CHECKPOINT_FILE))
                     .map_err(ckpt_err)?;
                 last_checkpoint = Instant::now();
@@ -850,6 +885,7 @@ fn summarise(setup: &Setup, rows: &[StepRow], days: &[DayRow], wall_s: f64) -> R
         days: days.len(),
         steps: rows.len() as u64,
         wall_s,
+        total_wall_s: None,
         steps_per_s: rows.len() as f64 / wall_s.max(1e-9),
         steps_per_s_before_learning: None,
         steps_per_s_learning: None,
