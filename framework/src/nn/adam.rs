@@ -142,38 +142,67 @@ mod tests {
     use dfdx::prelude::*;
     use dfdx::tensor_ops::AdamConfig;
 
+    /// dfdx 0.13's Adam on one parameter tensor: the reference.
+    struct DfdxAdam {
+        cfg: AdamConfig,
+        p: Tensor<(usize,), f32, Cpu>,
+        m1: Gradients<f32, Cpu>,
+        m2: Gradients<f32, Cpu>,
+    }
+
+    impl DfdxAdam {
+        fn new(lr: f64, p: &[f32]) -> Self {
+            Self {
+                cfg: AdamConfig {
+                    lr,
+                    ..Default::default()
+                },
+                p: Cpu::default().tensor_from_vec(p.to_vec(), (p.len(),)),
+                m1: Gradients::leaky(),
+                m2: Gradients::leaky(),
+            }
+        }
+
+        /// Step `t` (from 1) with gradient `g`; returns how many moments are subnormal.
+        fn step(&mut self, t: usize, g: &[f32]) -> usize {
+            let mut gg = Gradients::<f32, Cpu>::leaky();
+            gg.get_or_alloc_mut(&self.p).unwrap().copy_from_slice(g);
+            let gv = gg.get_or_alloc_mut(&self.p).unwrap();
+            let a = self.m1.get_or_alloc_mut(&self.p).unwrap();
+            let b = self.m2.get_or_alloc_mut(&self.p).unwrap();
+            self.cfg
+                .try_update(t as i32, &mut self.p, a, b, gv)
+                .unwrap();
+            a.iter()
+                .chain(b.iter())
+                .filter(|x| x.is_subnormal())
+                .count()
+        }
+    }
+
+    fn assert_same_bits(ours: &[f32], theirs: &[f32], what: &str) {
+        assert_eq!(ours.len(), theirs.len());
+        for (i, (a, b)) in ours.iter().zip(theirs).enumerate() {
+            assert_eq!(a.to_bits(), b.to_bits(), "{what}, parameter {i}");
+        }
+    }
+
     #[test]
     fn slab_adam_is_bit_identical_to_dfdx_kernel() {
-        let dev = Cpu::default();
         let n = 257;
         let mut p: Vec<f32> = (0..n)
             .map(|i| ((i * 37) % 101) as f32 * 0.01 - 0.5)
             .collect();
-        let mut pt: Tensor<(usize,), f32, Cpu> = dev.tensor_from_vec(p.clone(), (n,));
-        let cfg = AdamConfig {
-            lr: 3e-4,
-            ..Default::default()
-        };
+        let mut reference = DfdxAdam::new(3e-4, &p);
         let mut opt = Adam::new(3e-4, n);
-        let mut m1 = Gradients::<f32, Cpu>::leaky();
-        let mut m2 = Gradients::<f32, Cpu>::leaky();
         for t in 1..=5 {
             let g: Vec<f32> = (0..n)
                 .map(|i| (((i * 13 + t * 7) % 29) as f32 - 14.0) * 1e-2)
                 .collect();
-            let mut gg = Gradients::<f32, Cpu>::leaky();
-            gg.get_or_alloc_mut(&pt).unwrap().copy_from_slice(&g);
-            let gv = gg.get_or_alloc_mut(&pt).unwrap();
-            let a = m1.get_or_alloc_mut(&pt).unwrap();
-            let b = m2.get_or_alloc_mut(&pt).unwrap();
-            cfg.try_update(t as i32, &mut pt, a, b, gv).unwrap();
+            reference.step(t, &g);
             opt.step(&mut p, &g).unwrap();
         }
-        let want = pt.as_vec();
-        assert_eq!(p.len(), want.len());
-        for (a, b) in p.iter().zip(&want) {
-            assert_eq!(a.to_bits(), b.to_bits());
-        }
+        assert_same_bits(&p, &reference.p.as_vec(), "after 5 steps");
     }
 
     /// Gradients that stop (an inactive unit), stay tiny or keep going: dfdx's kernel
@@ -181,19 +210,10 @@ mod tests {
     /// and the parameters stay bit-identical at every step.
     #[test]
     fn moments_never_go_subnormal_and_parameters_match_dfdx_bit_for_bit() {
-        let dev = Cpu::default();
         let n = 64;
         let mut p: Vec<f32> = (0..n).map(|i| (i as f32 - 31.5) * 3e-3).collect();
-        let mut pt: Tensor<(usize,), f32, Cpu> = dev.tensor_from_vec(p.clone(), (n,));
-        let cfg = AdamConfig {
-            lr: 1e-4,
-            ..Default::default()
-        };
+        let mut reference = DfdxAdam::new(1e-4, &p);
         let mut opt = Adam::new(1e-4, n);
-        let (mut m1, mut m2) = (
-            Gradients::<f32, Cpu>::leaky(),
-            Gradients::<f32, Cpu>::leaky(),
-        );
         let mut dfdx_subnormal = 0usize;
         for t in 1..=3000usize {
             let g: Vec<f32> = (0..n)
@@ -208,23 +228,11 @@ mod tests {
                     _ => ((t * 7 + i) % 13) as f32 * 1e-3 - 6e-3,
                 })
                 .collect();
-            let mut gg = Gradients::<f32, Cpu>::leaky();
-            gg.get_or_alloc_mut(&pt).unwrap().copy_from_slice(&g);
-            let gv = gg.get_or_alloc_mut(&pt).unwrap();
-            let a = m1.get_or_alloc_mut(&pt).unwrap();
-            let b = m2.get_or_alloc_mut(&pt).unwrap();
-            cfg.try_update(t as i32, &mut pt, a, b, gv).unwrap();
-            dfdx_subnormal += a
-                .iter()
-                .chain(b.iter())
-                .filter(|x| x.is_subnormal())
-                .count();
+            dfdx_subnormal += reference.step(t, &g);
             opt.step(&mut p, &g).unwrap();
             let (o1, o2) = opt.moments();
             assert!(!o1.iter().chain(o2).any(|x| x.is_subnormal()), "step {t}");
-            for (i, (a, b)) in p.iter().zip(&pt.as_vec()).enumerate() {
-                assert_eq!(a.to_bits(), b.to_bits(), "step {t}, parameter {i}");
-            }
+            assert_same_bits(&p, &reference.p.as_vec(), &format!("step {t}"));
         }
         assert!(dfdx_subnormal > 1000, "the test reaches subnormal moments");
         let (o1, _) = opt.moments();

@@ -172,6 +172,20 @@ pub fn authors_mbo_daily_loss(case: &str) -> Option<f64> {
 /// Days whose MBO daily loss the authors report (0-based `250..300`).
 const AUTHORS_LOSS_DAYS: std::ops::Range<usize> = 250..300;
 
+/// RDRL with `λ` on `base`.
+const fn rdrl(lambda: f64, base: BaseKind) -> Method {
+    Method::Rdrl { lambda, base }
+}
+
+/// BRDRL with `(λ1, λ2)` on `base`.
+const fn brdrl(lambda1: f64, lambda2: f64, base: BaseKind) -> Method {
+    Method::Brdrl {
+        lambda1,
+        lambda2,
+        base,
+    }
+}
+
 /// What [`write_report`] produced.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ReportFiles {
@@ -229,15 +243,8 @@ pub fn write_report(dir: &Path) -> Result<ReportFiles, ReportError> {
             Method::Mbo,
             Method::Ambo,
             Method::Drl,
-            Method::Rdrl {
-                lambda: 0.5,
-                base: BaseKind::Ambo,
-            },
-            Method::Brdrl {
-                lambda1: 0.5,
-                lambda2: 0.2,
-                base: BaseKind::Ambo,
-            },
+            rdrl(0.5, BaseKind::Ambo),
+            brdrl(0.5, 0.2, BaseKind::Ambo),
         ]
         .iter()
         .filter_map(find)
@@ -320,21 +327,18 @@ pub fn write_report(dir: &Path) -> Result<ReportFiles, ReportError> {
                 "MBO − method",
                 finals,
             )?;
-            let e_cmp: Vec<Series> = [
+            let error_curves = |methods: &[Method]| -> Vec<Series> {
+                methods
+                    .iter()
+                    .filter_map(find)
+                    .map(|r| error_curve(r, 0))
+                    .collect()
+            };
+            let e_cmp = error_curves(&[
                 Method::Drl,
-                Method::Rdrl {
-                    lambda: 1.0,
-                    base: BaseKind::Ambo,
-                },
-                Method::Rdrl {
-                    lambda: 0.5,
-                    base: BaseKind::Ambo,
-                },
-            ]
-            .iter()
-            .filter_map(find)
-            .map(|r| error_curve(r, 0))
-            .collect();
+                rdrl(1.0, BaseKind::Ambo),
+                rdrl(0.5, BaseKind::Ambo),
+            ]);
             draw(
                 format!("{stem}-rdrl-e.svg"),
                 format!("{case}: DRL, RDRL-E (λ=1), RDRL (λ=0.5)"),
@@ -342,27 +346,13 @@ pub fn write_report(dir: &Path) -> Result<ReportFiles, ReportError> {
                 "MBO − method",
                 e_cmp,
             )?;
-            let on_droop: Vec<Series> = [
+            let on_droop = error_curves(&[
                 Method::Droop,
-                Method::Rdrl {
-                    lambda: 0.5,
-                    base: BaseKind::Droop,
-                },
-                Method::Brdrl {
-                    lambda1: 0.5,
-                    lambda2: 0.2,
-                    base: BaseKind::Droop,
-                },
+                rdrl(0.5, BaseKind::Droop),
+                brdrl(0.5, 0.2, BaseKind::Droop),
                 Method::Ambo,
-                Method::Rdrl {
-                    lambda: 0.5,
-                    base: BaseKind::Ambo,
-                },
-            ]
-            .iter()
-            .filter_map(find)
-            .map(|r| error_curve(r, 0))
-            .collect();
+                rdrl(0.5, BaseKind::Ambo),
+            ]);
             if results
                 .iter()
                 .any(|r| r.method.base() == Some(BaseKind::Droop))
@@ -553,22 +543,20 @@ fn case_findings(results: &[MethodResult]) -> String {
     let Some(mbo) = find(&Method::Mbo) else {
         return String::new();
     };
-    let rdrl = |base| Method::Rdrl { lambda: 0.5, base };
-    let brdrl = |base| Method::Brdrl {
-        lambda1: 0.5,
-        lambda2: 0.2,
-        base,
-    };
     let error = |m: &Method| {
         find(m)
             .and_then(|r| r.error_vs(mbo))
             .map(|e| (m.label(), e.mean))
     };
     let mut out = String::new();
-    let chain: Vec<(String, f64)> = [brdrl(BaseKind::Ambo), rdrl(BaseKind::Ambo), Method::Drl]
-        .iter()
-        .filter_map(error)
-        .collect();
+    let chain: Vec<(String, f64)> = [
+        brdrl(0.5, 0.2, BaseKind::Ambo),
+        rdrl(0.5, BaseKind::Ambo),
+        Method::Drl,
+    ]
+    .iter()
+    .filter_map(error)
+    .collect();
     if chain.len() >= 2 {
         let holds = chain.windows(2).all(|w| w[0].1 < w[1].1);
         let text: Vec<String> = chain
@@ -591,8 +579,8 @@ fn case_findings(results: &[MethodResult]) -> String {
         );
     }
     for (base, residual) in [
-        (Method::Ambo, rdrl(BaseKind::Ambo)),
-        (Method::Droop, rdrl(BaseKind::Droop)),
+        (Method::Ambo, rdrl(0.5, BaseKind::Ambo)),
+        (Method::Droop, rdrl(0.5, BaseKind::Droop)),
     ] {
         let (Some(b), Some(r)) = (find(&base), find(&residual)) else {
             continue;
@@ -611,7 +599,7 @@ fn case_findings(results: &[MethodResult]) -> String {
         );
     }
     if let Some((_, droop)) = error(&Method::Droop) {
-        let closed: Vec<String> = [rdrl(BaseKind::Droop), brdrl(BaseKind::Droop)]
+        let closed: Vec<String> = [rdrl(0.5, BaseKind::Droop), brdrl(0.5, 0.2, BaseKind::Droop)]
             .iter()
             .filter_map(error)
             .map(|(label, e)| format!("{label} {e:.4} ({:.0} % closed)", 100.0 * (1.0 - e / droop)))
@@ -803,15 +791,8 @@ mod tests {
         }
     }
 
-    const RDRL: Method = Method::Rdrl {
-        lambda: 0.5,
-        base: BaseKind::Ambo,
-    };
-    const BRDRL: Method = Method::Brdrl {
-        lambda1: 0.5,
-        lambda2: 0.2,
-        base: BaseKind::Ambo,
-    };
+    const RDRL: Method = rdrl(0.5, BaseKind::Ambo);
+    const BRDRL: Method = brdrl(0.5, 0.2, BaseKind::Ambo);
 
     #[test]
     fn reduction_pairs_seeds_and_findings_check_the_papers_ordering() {
@@ -855,14 +836,7 @@ mod tests {
     fn findings_say_how_much_of_the_droops_gap_its_residuals_close() {
         let mbo = result(Method::Mbo, &[(0, -4.0)], -4.0);
         let droop = result(Method::Droop, &[(0, -6.0)], -6.0);
-        let on_droop = result(
-            Method::Rdrl {
-                lambda: 0.5,
-                base: BaseKind::Droop,
-            },
-            &[(0, -4.5)],
-            -6.0,
-        );
+        let on_droop = result(rdrl(0.5, BaseKind::Droop), &[(0, -4.5)], -6.0);
         let f = case_findings(&[mbo, droop, on_droop]);
         // error 2.0 → 0.5: three quarters closed.
         assert!(
