@@ -343,8 +343,34 @@ fn the_committed_results_regenerate_the_books_tables() {
         regenerated, committed,
         "results/paper/tables.md is stale: run `vvc report results/paper` and commit it"
     );
+    // So do the committed figures (the book shows them through `book/src/figures/grid`).
+    let names = |dir: &std::path::Path| -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    };
+    let (fig_new, fig_old) = (copy.join("figures"), results.join("figures"));
+    assert_eq!(
+        names(&fig_new),
+        names(&fig_old),
+        "results/paper/figures is stale: run `vvc report results/paper` and commit it"
+    );
+    for f in names(&fig_new) {
+        assert!(
+            std::fs::read(fig_new.join(&f)).unwrap() == std::fs::read(fig_old.join(&f)).unwrap(),
+            "results/paper/figures/{f} is stale: run `vvc report results/paper` and commit it"
+        );
+    }
     let book = std::fs::read_to_string(root.join("book/src/reproducing.md")).unwrap();
     assert!(book.contains("{{#include ../../results/paper/tables.md}}"));
+    assert!(
+        root.join("book/src/figures/grid/case33bw-d300-reward.svg")
+            .is_file(),
+        "the book's figures/grid links to results/paper/figures"
+    );
     // The MBO daily loss beside the authors' code, per feeder.
     for (case, authors) in [
         ("case33bw", "4.199"),
