@@ -202,3 +202,28 @@ fn saved_state_resumes_bit_identically() {
         );
     }
 }
+
+/// Splitting every matmul's output columns over two threads changes no bit: each output
+/// element is the same dot product in the same order, only computed by another thread.
+#[test]
+fn two_matmul_threads_give_the_bits_of_one() {
+    let mut rng = StdRng::seed_from_u64(5);
+    let batches: Vec<Batch> = (0..12).map(|_| random_batch(&mut rng, 96, 2)).collect();
+    let run = |threads: usize, gamma: f64| -> Snapshot {
+        let cfg = SacConfig {
+            actor_hidden: vec![160, 96],
+            critic_hidden: vec![160, 96],
+            gamma,
+            threads,
+            ..small_sac(2)
+        };
+        let mut sac = Sac::new(cfg, 2, 2, two_components()).unwrap();
+        for b in &batches {
+            sac.update(b).unwrap();
+        }
+        snapshot(&sac)
+    };
+    for gamma in [0.0, 0.9] {
+        assert_eq!(run(1, gamma), run(2, gamma), "γ = {gamma}");
+    }
+}

@@ -254,6 +254,40 @@ fn concurrent_processes_share_one_output_folder_and_empty_shards_succeed() {
 }
 
 #[test]
+fn two_matmul_threads_give_the_same_run_and_key() {
+    let dir = temp_dir("threads");
+    let cfg = write(
+        &dir.join("run.toml"),
+        "case = \"case33bw\"\nseed = 4\nmethod = { kind = \"drl\" }\n\
+         [env]\ndays = 3\n[sac]\nactor_hidden = [128, 128]\ncritic_hidden = [128, 128]\n\
+         [train]\nlearning_starts = 96\nupdates_per_step = 2\nbatch_size = 64\n",
+    );
+    let out = |t: &str| dir.join(format!("t{t}"));
+    for t in ["1", "2"] {
+        ok(&[
+            "train",
+            "--config",
+            &cfg,
+            "--threads",
+            t,
+            "--out",
+            out(t).to_str().unwrap(),
+        ]);
+    }
+    let run = |t: &str, f: &str| std::fs::read(out(t).join("case33bw-drl-s4-d3").join(f)).unwrap();
+    assert_eq!(run("1", "steps.csv"), run("2", "steps.csv"));
+    let key = |t: &str| -> serde_json::Value {
+        serde_json::from_slice::<serde_json::Value>(&run(t, "summary.json")).unwrap()["provenance"]
+            ["run_key"]
+            .clone()
+    };
+    assert_eq!(key("1"), key("2"));
+    let config = String::from_utf8(run("2", "config.toml")).unwrap();
+    assert!(config.contains("threads = 2"), "config.toml says what ran");
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
 fn a_run_killed_during_learning_resumes_byte_identical() {
     let dir = temp_dir("kill");
     let cfg = write(
@@ -393,6 +427,11 @@ fn out_of_range_runs_are_refused_naming_the_field() {
         "env.days",
     );
     refused(&["reproduce", "--jobs", "0", "--out", out], "--jobs");
+    refused(&["reproduce", "--threads", "0", "--out", out], "--threads");
+    refused(
+        &["train", "--method", "drl", "--threads", "0", "--out", out],
+        "threads",
+    );
     refused(
         &[
             "train",

@@ -80,7 +80,8 @@ pub struct SacConfig {
     pub seed: u64,
     /// Threads of the update's matmuls: `1` (default, so parallel runs scale over
     /// cores) or `2` (each matmul's output columns split over two threads; more are
-    /// capped at two). Results are deterministic for a fixed thread count.
+    /// capped at two). Each output element is the same dot product in the same order
+    /// either way, so the results are the same bits for one or two threads (tested).
     pub threads: usize,
 }
 

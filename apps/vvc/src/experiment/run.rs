@@ -365,9 +365,15 @@ fn load_setup(cfg: &RunConfig) -> Result<Setup, String> {
     // The key sees contents, not paths: the case and profile enter through their hashes;
     // a model-based run's key leaves out the learner and training settings it never uses.
     let key_json = if cfg.method.learns() {
+        // The matmul thread count changes no bit of a result (tested), so it is keyed as 1:
+        // a run may be resumed with another.
         serde_json::to_string(&RunConfig {
             case: String::new(),
             profile: None,
+            sac: rdrl::SacConfig {
+                threads: 1,
+                ..resolved.sac.clone()
+            },
             ..resolved.clone()
         })
     } else if cfg.method == Method::Droop {

@@ -60,6 +60,10 @@ pub struct Args {
     /// day boundaries; 0 = every simulated day). A rerun of the same command resumes.
     #[arg(long, default_value_t = 60.0, allow_negative_numbers = true)]
     checkpoint_every: f64,
+    /// Threads of each SAC update's matmuls, 1 or 2 (the results are the same bits): 2
+    /// helps when fewer runs than cores are left, e.g. `--jobs 1 --threads 2` [default: 1].
+    #[arg(long, default_value_t = 1)]
+    threads: usize,
 }
 
 /// Runs the command.
@@ -81,7 +85,13 @@ pub fn run_cmd(args: &Args) -> Result<()> {
             None => None,
         },
     };
+    if args.threads == 0 {
+        bail!("--threads must be at least 1");
+    }
     let mut todo = units(&spec);
+    for run in todo.iter_mut().flat_map(|u| u.runs.iter_mut()) {
+        run.sac.threads = args.threads;
+    }
     if !args.methods.is_empty() {
         let mut known: Vec<String> = todo.iter().map(|u| u.runs[0].method.label()).collect();
         known.dedup();

@@ -56,11 +56,15 @@ pub struct Args {
     /// day boundaries; 0 = every simulated day). A rerun of the same command resumes.
     #[arg(long, default_value_t = 60.0, allow_negative_numbers = true)]
     checkpoint_every: f64,
+    /// Threads of each SAC update's matmuls, 1 or 2 (the results are the same bits, so a
+    /// run may be resumed with another count) [default: the configuration's, 1].
+    #[arg(long)]
+    threads: Option<usize>,
 }
 
 /// Runs the command.
 pub fn run_cmd(args: &Args) -> Result<()> {
-    let cfg: RunConfig = match &args.config {
+    let mut cfg: RunConfig = match &args.config {
         Some(path) => {
             refuse_with_config(args)?;
             let text = std::fs::read_to_string(path)
@@ -93,6 +97,9 @@ pub fn run_cmd(args: &Args) -> Result<()> {
             }
         }
     };
+    if let Some(t) = args.threads {
+        cfg.sac.threads = t;
+    }
     cfg.validate().map_err(anyhow::Error::msg)?;
     check_checkpoint_every(args.checkpoint_every)?;
     let total = cfg.env.days as u64 * 96 * if cfg.first_stage().is_some() { 2 } else { 1 };
