@@ -73,12 +73,21 @@ struct MethodResult {
     method: Method,
     seeds: usize,
     days: Vec<DayRow>,
-    /// Per seed: `(seed, [final reward, final loss kW, final violation], the daily sum of
-    /// the MW loss over 96 steps, mean of days 250–299, when the run has them)`.
-    per_seed: Vec<(u64, [f64; 3], Option<f64>)>,
+    per_seed: Vec<SeedResult>,
     steps_per_s: f64,
     steps_per_s_learning: Option<f64>,
     final_critic_loss: (Option<f64>, Option<f64>),
+}
+
+/// One seed's figures of a method.
+struct SeedResult {
+    seed: u64,
+    /// Final-day means: `[reward per day, loss kW, violation per day]`.
+    finals: [f64; 3],
+    /// Test reward of day 0.
+    day0: f64,
+    /// The daily sum of the MW loss over 96 steps, mean of days 250–299, when the run has them.
+    daily_loss_mw: Option<f64>,
 }
 
 impl MethodResult {
@@ -90,17 +99,19 @@ impl MethodResult {
     }
     /// Mean ± standard deviation over seeds of final figure `k` (0 reward, 1 loss, 2 violation).
     fn final_stat(&self, k: usize) -> Stat {
-        Stat::of(self.per_seed.iter().map(|s| s.1[k]))
+        Stat::of(self.per_seed.iter().map(|s| s.finals[k]))
+    }
+    /// This seed's figures, if the method ran it.
+    fn seed(&self, seed: u64) -> Option<&SeedResult> {
+        self.per_seed.iter().find(|s| s.seed == seed)
     }
     /// `(seed, MBO − method final reward)` for every seed MBO also has.
     fn errors_by_seed(&self, mbo: &MethodResult) -> Vec<(u64, f64)> {
         self.per_seed
             .iter()
-            .filter_map(|(seed, f, _)| {
-                mbo.per_seed
-                    .iter()
-                    .find(|m| m.0 == *seed)
-                    .map(|m| (*seed, m.1[0] - f[0]))
+            .filter_map(|s| {
+                mbo.seed(s.seed)
+                    .map(|m| (s.seed, m.finals[0] - s.finals[0]))
             })
             .collect()
     }
@@ -515,7 +526,7 @@ fn case_tables(case: &str, n_days: usize, results: &[MethodResult]) -> String {
         );
     }
     let losses: Vec<f64> = mbo
-        .map(|m| m.per_seed.iter().filter_map(|s| s.2).collect())
+        .map(|m| m.per_seed.iter().filter_map(|s| s.daily_loss_mw).collect())
         .unwrap_or_default();
     if let (Some(authors), false) = (authors_mbo_daily_loss(case), losses.is_empty()) {
         let ours = Stat::of(losses.iter().copied());
@@ -543,37 +554,62 @@ fn case_findings(results: &[MethodResult]) -> String {
     let Some(mbo) = find(&Method::Mbo) else {
         return String::new();
     };
-    let error = |m: &Method| {
-        find(m)
-            .and_then(|r| r.error_vs(mbo))
-            .map(|e| (m.label(), e.mean))
-    };
     let mut out = String::new();
-    let chain: Vec<(String, f64)> = [
+    // Each comparison is over the seeds every method in it (and MBO) ran.
+    let common = |rs: &[&MethodResult]| -> Vec<u64> {
+        mbo.per_seed
+            .iter()
+            .map(|s| s.seed)
+            .filter(|&seed| rs.iter().all(|r| r.seed(seed).is_some()))
+            .collect()
+    };
+    let mean_over = |seeds: &[u64], f: &dyn Fn(u64) -> f64| -> f64 {
+        seeds.iter().map(|&s| f(s)).sum::<f64>() / seeds.len() as f64
+    };
+    let error_at = |r: &MethodResult, seed: u64| -> f64 {
+        mbo.seed(seed).map_or(f64::NAN, |m| m.finals[0])
+            - r.seed(seed).map_or(f64::NAN, |s| s.finals[0])
+    };
+    let seeds_text = |seeds: &[u64]| -> String {
+        let v: Vec<String> = seeds.iter().map(|s| s.to_string()).collect();
+        format!(
+            "seed{} {}",
+            if v.len() == 1 { "" } else { "s" },
+            v.join(", ")
+        )
+    };
+    let chain: Vec<&MethodResult> = [
         brdrl(0.5, 0.2, BaseKind::Ambo),
         rdrl(0.5, BaseKind::Ambo),
         Method::Drl,
     ]
     .iter()
-    .filter_map(error)
+    .filter_map(find)
     .collect();
-    if chain.len() >= 2 {
-        let holds = chain.windows(2).all(|w| w[0].1 < w[1].1);
+    let seeds = common(&chain);
+    if chain.len() >= 2 && !seeds.is_empty() {
+        let errors: Vec<f64> = chain
+            .iter()
+            .map(|r| mean_over(&seeds, &|s| error_at(r, s)))
+            .collect();
+        let holds = errors.windows(2).all(|w| w[0] < w[1]);
         let text: Vec<String> = chain
             .iter()
+            .zip(&errors)
             .enumerate()
-            .map(|(i, (label, e))| {
-                let rel = match chain.get(i + 1) {
-                    Some(next) if *e < next.1 => " <",
+            .map(|(i, (r, e))| {
+                let rel = match errors.get(i + 1) {
+                    Some(next) if e < next => " <",
                     Some(_) => " ≥",
                     None => "",
                 };
-                format!("{label} {e:.4}{rel}")
+                format!("{} {e:.4}{rel}", r.method.label())
             })
             .collect();
         let _ = writeln!(
             out,
-            "\nFinal reward error, the paper's ordering BRDRL < RDRL < DRL: {} — {}.",
+            "\nFinal reward error, the paper's ordering BRDRL < RDRL < DRL ({}): {} — {}.",
+            seeds_text(&seeds),
             text.join(" "),
             if holds { "holds" } else { "does not hold" }
         );
@@ -585,33 +621,54 @@ fn case_findings(results: &[MethodResult]) -> String {
         let (Some(b), Some(r)) = (find(&base), find(&residual)) else {
             continue;
         };
-        let (Some(b0), Some(r0)) = (b.days.first(), r.days.first()) else {
+        let seeds = common(&[b, r]);
+        if seeds.is_empty() {
             continue;
-        };
+        }
+        let day0 = |m: &MethodResult, s: u64| m.seed(s).map_or(f64::NAN, |x| x.day0);
+        let (r0, b0) = (
+            mean_over(&seeds, &|s| day0(r, s)),
+            mean_over(&seeds, &|s| day0(b, s)),
+        );
         let _ = writeln!(
             out,
-            "\n{} starts at its base: day-0 reward {:.4} against {}'s {:.4} ({:+.2} %).",
+            "\n{} starts at its base ({}): day-0 reward {r0:.4} against {}'s {b0:.4} ({:+.2} %).",
             residual.label(),
-            r0.test_reward,
+            seeds_text(&seeds),
             base.label(),
-            b0.test_reward,
-            100.0 * (r0.test_reward / b0.test_reward - 1.0)
+            100.0 * (r0 / b0 - 1.0)
         );
     }
-    if let Some((_, droop)) = error(&Method::Droop) {
+    if let Some(droop) = find(&Method::Droop) {
         let closed: Vec<String> = [rdrl(0.5, BaseKind::Droop), brdrl(0.5, 0.2, BaseKind::Droop)]
             .iter()
-            .filter_map(error)
-            .map(|(label, e)| format!("{label} {e:.4} ({:.0} % closed)", 100.0 * (1.0 - e / droop)))
+            .filter_map(find)
+            .filter_map(|r| {
+                let seeds = common(&[droop, r]);
+                (!seeds.is_empty()).then(|| {
+                    let (e, d) = (
+                        mean_over(&seeds, &|s| error_at(r, s)),
+                        mean_over(&seeds, &|s| error_at(droop, s)),
+                    );
+                    format!(
+                        "{} {e:.4} against the droop's {d:.4} ({:.0} % of its gap closed, {})",
+                        r.method.label(),
+                        100.0 * (1.0 - e / d),
+                        seeds_text(&seeds)
+                    )
+                })
+            })
             .collect();
         if !closed.is_empty() {
-            let ambo = error(&Method::Ambo).map_or(String::new(), |(_, e)| {
-                format!("; AMBO, with a network model, {e:.4}")
-            });
+            let ambo = find(&Method::Ambo)
+                .and_then(|a| a.error_vs(mbo))
+                .map_or(String::new(), |e| {
+                    format!("; AMBO, with a network model, {:.4}", e.mean)
+                });
             let _ = writeln!(
                 out,
-                "\nWithout a network model: the droop's reward error {droop:.4}, its residuals' {}{ambo}.",
-                closed.join(", ")
+                "\nWithout a network model, final reward error: {}{ambo}.",
+                closed.join("; ")
             );
         }
     }
@@ -737,15 +794,16 @@ fn merge_seeds(runs: &[Finished]) -> MethodResult {
                     .sum::<f64>()
                     / AUTHORS_LOSS_DAYS.len() as f64
             });
-            (
-                r.summary.seed,
-                [
+            SeedResult {
+                seed: r.summary.seed,
+                finals: [
                     f(|d| d.test_reward),
                     f(|d| d.test_loss_kw),
                     f(|d| d.test_violation),
                 ],
-                loss,
-            )
+                day0: r.days.first().map_or(f64::NAN, |d| d.test_reward),
+                daily_loss_mw: loss,
+            }
         })
         .collect();
     MethodResult {
@@ -783,7 +841,12 @@ mod tests {
             days: vec![day(0, day0), day(1, -1.0)],
             per_seed: finals
                 .iter()
-                .map(|&(s, r)| (s, [r, 1.0, 0.0], None))
+                .map(|&(seed, r)| SeedResult {
+                    seed,
+                    finals: [r, 1.0, 0.0],
+                    day0,
+                    daily_loss_mw: None,
+                })
                 .collect(),
             steps_per_s: 1.0,
             steps_per_s_learning: None,
@@ -808,11 +871,11 @@ mod tests {
         let all = [mbo, ambo, drl, rdrl, brdrl];
         let f = case_findings(&all);
         assert!(
-            f.contains("brdrl-l0.5-0.2 0.0500 < rdrl-l0.5 0.1000 < drl 0.8333 — holds"),
+            f.contains("(seed 0): brdrl-l0.5-0.2 0.0500 < rdrl-l0.5 0.1000 < drl 0.4000 — holds"),
             "{f}"
         );
         assert!(
-            f.contains("rdrl-l0.5 starts at its base: day-0 reward -4.5000 against ambo's -4.5000 (+0.00 %)"),
+            f.contains("rdrl-l0.5 starts at its base (seed 0): day-0 reward -4.5000 against ambo's -4.5000 (+0.00 %)"),
             "{f}"
         );
         let table = case_tables("case33bw", PAPER_DAYS, &all);
@@ -840,7 +903,7 @@ mod tests {
         let f = case_findings(&[mbo, droop, on_droop]);
         // error 2.0 → 0.5: three quarters closed.
         assert!(
-            f.contains("the droop's reward error 2.0000, its residuals' rdrl-droop-l0.5 0.5000 (75 % closed)"),
+            f.contains("rdrl-droop-l0.5 0.5000 against the droop's 2.0000 (75 % of its gap closed, seed 0)"),
             "{f}"
         );
         assert!(f.contains("rdrl-droop-l0.5 starts at its base"), "{f}");
