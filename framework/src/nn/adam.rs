@@ -20,7 +20,7 @@ use super::NnError;
 /// runs 10–100× slower (it made Adam 62 % of a 300-day run's time). So moments are stored
 /// as zero once below `MIN_POSITIVE`, `g²` is taken as zero for `|g| < 2⁻⁶³`, and a step
 /// `lr · m̂ / (√v̂ + ε)` is zero when `|lr · m̂| < MIN_POSITIVE`, i.e. smaller than
-/// `MIN_POSITIVE / ε` ≈ 1.2e-30: half an ulp of any `|θ| > 2⁻⁷⁶` ≈ 1.3e-23, so the
+/// `MIN_POSITIVE / ε` ≈ 1.2e-30 < 2⁻⁹⁹: under half an ulp of any `|θ| ≥ 2⁻⁷⁵` ≈ 2.6e-23, so the
 /// parameter is the same bits as dfdx would make it (tested on a moment decaying to zero).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Adam {
