@@ -252,19 +252,7 @@ pub fn run(cfg: &RunConfig, ctx: &RunContext<'_>) -> Result<RunSummary, RunError
     write_csv(&dir.join("steps.csv"), &rows)?;
     write_csv(&dir.join("days.csv"), &days)?;
     plot_run(&dir, &name, &days)?;
-    let mut summary = summarise(&setup, &rows, &days, wall_s);
-    (
-        summary.steps_per_s_before_learning,
-        summary.steps_per_s_learning,
-    ) = rates.per_phase;
-    summary.resumed_at_step = rates.resumed_at;
-    if let Some(resumed) = rates.resumed_at {
-        summary.steps_per_s = (summary.steps - resumed) as f64 / wall_s.max(1e-9);
-    }
-    summary.total_wall_s = match rates.resumed_at {
-        None => Some(wall_s),
-        Some(_) => rates.earlier_wall_s.map(|w| w + wall_s),
-    };
+    let summary = summarise(&setup, &rows, &days, wall_s, &rates);
     write_json(&dir.join("summary.json"), &summary)?;
     remove_if_present(&dir.join(CHECKPOINT_FILE))?;
     Ok(summary)
@@ -452,7 +440,8 @@ fn action_table(
 struct Rates {
     per_phase: (Option<f64>, Option<f64>),
     resumed_at: Option<u64>,
-    /// Wall seconds of the earlier processes of a resumed run, when they recorded it.
+    /// Wall seconds spent on the run before this process: 0 for a run started here, the
+    /// checkpoint's for a resumed one, `None` if its earlier processes did not record it.
     earlier_wall_s: Option<f64>,
 }
 
@@ -494,7 +483,7 @@ fn model_based_rows(
         Rates {
             per_phase: (rate, None),
             resumed_at: None,
-            earlier_wall_s: None,
+            earlier_wall_s: Some(0.0),
         },
     ))
 }
@@ -551,7 +540,7 @@ fn droop_rows(setup: &Setup, ctx: &RunContext<'_>) -> Result<(Vec<StepRow>, Rate
         Rates {
             per_phase: (Some(rate), None),
             resumed_at: None,
-            earlier_wall_s: None,
+            earlier_wall_s: Some(0.0),
         },
     ))
 }
@@ -624,7 +613,7 @@ struct Recorder {
     started: Instant,
     /// Rows already present when this process started (a resumed run).
     resumed_rows: usize,
-    /// Wall seconds the earlier processes of a resumed run spent up to its checkpoint.
+    /// Wall seconds spent on the run before this process (see [`Rates`]).
     earlier_wall_s: Option<f64>,
     /// Time and row count when the first update was recorded by this process.
     learning_from: Option<(Instant, usize)>,
@@ -692,7 +681,7 @@ fn learning_rows(
         rows: Vec::with_capacity(cfg.train.total_steps as usize),
         started: Instant::now(),
         resumed_rows: 0,
-        earlier_wall_s: None,
+        earlier_wall_s: Some(0.0),
         learning_from: None,
     };
     let residual_base = |kind: BaseKind| -> Result<LearningBase, RunError> {
@@ -835,12 +824,9 @@ impl StageRun<'_> {
                     .map_err(ckpt_err)?;
                 ckpt.set_meta("run.rows", &recorder.rows)
                     .map_err(ckpt_err)?;
-                let wall = recorder.started.elapsed().as_secs_f64();
-                if let Some(w) = recorder.earlier_wall_s.map(|e| e + wall).or(
-                    // a run started by this process
-                    (recorder.resumed_rows == 0).then_some(wall),
-                ) {
-                    ckpt.set_meta(WALL_META, &w).map_err(ckpt_err)?;
+                if let Some(earlier) = recorder.earlier_wall_s {
+                    let wall = earlier + recorder.started.elapsed().as_secs_f64();
+                    ckpt.set_meta(WALL_META, &wall).map_err(ckpt_err)?;
                 }
                 ckpt.write(self.dir.join(CHECKPOINT_FILE))
                     .map_err(ckpt_err)?;
@@ -878,7 +864,13 @@ pub fn day_rows(rows: &[StepRow]) -> Vec<DayRow> {
         .collect()
 }
 
-fn summarise(setup: &Setup, rows: &[StepRow], days: &[DayRow], wall_s: f64) -> RunSummary {
+fn summarise(
+    setup: &Setup,
+    rows: &[StepRow],
+    days: &[DayRow],
+    wall_s: f64,
+    rates: &Rates,
+) -> RunSummary {
     let cfg = &setup.resolved;
     let k = FINAL_DAYS.min(days.len());
     let tail = &days[days.len() - k..];
@@ -891,10 +883,11 @@ fn summarise(setup: &Setup, rows: &[StepRow], days: &[DayRow], wall_s: f64) -> R
         days: days.len(),
         steps: rows.len() as u64,
         wall_s,
-        total_wall_s: None,
-        steps_per_s: rows.len() as f64 / wall_s.max(1e-9),
-        steps_per_s_before_learning: None,
-        steps_per_s_learning: None,
+        total_wall_s: rates.earlier_wall_s.map(|w| w + wall_s),
+        // this process's steps
+        steps_per_s: (rows.len() as u64 - rates.resumed_at.unwrap_or(0)) as f64 / wall_s.max(1e-9),
+        steps_per_s_before_learning: rates.per_phase.0,
+        steps_per_s_learning: rates.per_phase.1,
         first_day_test_reward: days.first().map_or(0.0, |d| d.test_reward),
         final_test_reward: mean(|d| d.test_reward),
         final_test_loss_kw: mean(|d| d.test_loss_kw),
@@ -902,7 +895,7 @@ fn summarise(setup: &Setup, rows: &[StepRow], days: &[DayRow], wall_s: f64) -> R
         final_critic_loss_p: mean_of_some(tail.iter().map(|d| d.critic_loss_p)),
         final_critic_loss_v: mean_of_some(tail.iter().map(|d| d.critic_loss_v)),
         final_days: k,
-        resumed_at_step: None,
+        resumed_at_step: rates.resumed_at,
         provenance: setup.provenance.clone(),
     }
 }
