@@ -105,36 +105,48 @@ impl MethodResult {
     fn seed(&self, seed: u64) -> Option<&SeedResult> {
         self.per_seed.iter().find(|s| s.seed == seed)
     }
-    /// `(seed, MBO − method final reward)` for every seed MBO also has.
-    fn errors_by_seed(&self, mbo: &MethodResult) -> Vec<(u64, f64)> {
-        self.per_seed
-            .iter()
-            .filter_map(|s| {
-                mbo.seed(s.seed)
-                    .map(|m| (s.seed, m.finals[0] - s.finals[0]))
-            })
-            .collect()
+    /// `MBO − method` final reward of `seed`, when both ran it.
+    fn error_at(&self, mbo: &MethodResult, seed: u64) -> Option<f64> {
+        Some(mbo.seed(seed)?.finals[0] - self.seed(seed)?.finals[0])
     }
     /// Mean ± std over the seeds both have of `MBO − method` final reward.
     fn error_vs(&self, mbo: &MethodResult) -> Option<Stat> {
-        let errs = self.errors_by_seed(mbo);
-        (!errs.is_empty()).then(|| Stat::of(errs.into_iter().map(|e| e.1)))
-    }
-    /// `1 − Σ e_self / Σ e_other` over the seeds this method, `other` and MBO all have
-    /// (`e` = MBO − method final reward), with the number of those seeds; `None` without
-    /// a common seed or when `other`'s error sums to zero.
-    fn reduction_vs(&self, other: &MethodResult, mbo: &MethodResult) -> Option<(f64, usize)> {
-        let theirs = other.errors_by_seed(mbo);
-        let pairs: Vec<(f64, f64)> = self
-            .errors_by_seed(mbo)
-            .into_iter()
-            .filter_map(|(s, e)| theirs.iter().find(|t| t.0 == s).map(|t| (e, t.1)))
-            .collect();
-        let (mine, base): (f64, f64) = pairs
+        let errs: Vec<f64> = self
+            .per_seed
             .iter()
-            .fold((0.0, 0.0), |acc, p| (acc.0 + p.0, acc.1 + p.1));
-        (!pairs.is_empty() && base.abs() > 1e-12).then(|| (1.0 - mine / base, pairs.len()))
+            .filter_map(|s| self.error_at(mbo, s.seed))
+            .collect();
+        (!errs.is_empty()).then(|| Stat::of(errs.into_iter()))
     }
+    /// Mean `MBO − method` final reward over `seeds`; `None` if one is missing or there
+    /// are none.
+    fn mean_error(&self, mbo: &MethodResult, seeds: &[u64]) -> Option<f64> {
+        let sum = seeds
+            .iter()
+            .map(|&s| self.error_at(mbo, s))
+            .sum::<Option<f64>>()?;
+        (!seeds.is_empty()).then(|| sum / seeds.len() as f64)
+    }
+    /// `1 − e_self / e_other`, `e` the mean `MBO − method` final reward over the seeds this
+    /// method, `other` and MBO all have, with the number of those seeds; `None` without a
+    /// common seed or when `other`'s error is zero.
+    fn reduction_vs(&self, other: &MethodResult, mbo: &MethodResult) -> Option<(f64, usize)> {
+        let seeds = common_seeds(mbo, &[self, other]);
+        let (mine, base) = (
+            self.mean_error(mbo, &seeds)?,
+            other.mean_error(mbo, &seeds)?,
+        );
+        (base.abs() > 1e-12).then(|| (1.0 - mine / base, seeds.len()))
+    }
+}
+
+/// The seeds MBO and every one of `rs` ran, in MBO's order.
+fn common_seeds(mbo: &MethodResult, rs: &[&MethodResult]) -> Vec<u64> {
+    mbo.per_seed
+        .iter()
+        .map(|s| s.seed)
+        .filter(|&seed| rs.iter().all(|r| r.seed(seed).is_some()))
+        .collect()
 }
 
 /// The mean over the final [`FINAL_DAYS`] days (or all days of a shorter run).
@@ -357,17 +369,17 @@ pub fn write_report(dir: &Path) -> Result<ReportFiles, ReportError> {
                 "MBO − method",
                 e_cmp,
             )?;
-            let on_droop = error_curves(&[
-                Method::Droop,
-                rdrl(0.5, BaseKind::Droop),
-                brdrl(0.5, 0.2, BaseKind::Droop),
-                Method::Ambo,
-                rdrl(0.5, BaseKind::Ambo),
-            ]);
             if results
                 .iter()
                 .any(|r| r.method.base() == Some(BaseKind::Droop))
             {
+                let on_droop = error_curves(&[
+                    Method::Droop,
+                    rdrl(0.5, BaseKind::Droop),
+                    brdrl(0.5, 0.2, BaseKind::Droop),
+                    Method::Ambo,
+                    rdrl(0.5, BaseKind::Ambo),
+                ]);
                 draw(
                     format!("{stem}-droop.svg"),
                     format!("{case}: residuals on the IEEE 1547 droop and on AMBO"),
@@ -556,20 +568,7 @@ fn case_findings(results: &[MethodResult]) -> String {
     };
     let mut out = String::new();
     // Each comparison is over the seeds every method in it (and MBO) ran.
-    let common = |rs: &[&MethodResult]| -> Vec<u64> {
-        mbo.per_seed
-            .iter()
-            .map(|s| s.seed)
-            .filter(|&seed| rs.iter().all(|r| r.seed(seed).is_some()))
-            .collect()
-    };
-    let mean_over = |seeds: &[u64], f: &dyn Fn(u64) -> f64| -> f64 {
-        seeds.iter().map(|&s| f(s)).sum::<f64>() / seeds.len() as f64
-    };
-    let error_at = |r: &MethodResult, seed: u64| -> f64 {
-        mbo.seed(seed).map_or(f64::NAN, |m| m.finals[0])
-            - r.seed(seed).map_or(f64::NAN, |s| s.finals[0])
-    };
+    let common = |rs: &[&MethodResult]| common_seeds(mbo, rs);
     let seeds_text = |seeds: &[u64]| -> String {
         let v: Vec<String> = seeds.iter().map(|s| s.to_string()).collect();
         format!(
@@ -587,11 +586,8 @@ fn case_findings(results: &[MethodResult]) -> String {
     .filter_map(find)
     .collect();
     let seeds = common(&chain);
-    if chain.len() >= 2 && !seeds.is_empty() {
-        let errors: Vec<f64> = chain
-            .iter()
-            .map(|r| mean_over(&seeds, &|s| error_at(r, s)))
-            .collect();
+    let errors: Option<Vec<f64>> = chain.iter().map(|r| r.mean_error(mbo, &seeds)).collect();
+    if let (true, Some(errors)) = (chain.len() >= 2, errors) {
         let holds = errors.windows(2).all(|w| w[0] < w[1]);
         let text: Vec<String> = chain
             .iter()
@@ -625,11 +621,15 @@ fn case_findings(results: &[MethodResult]) -> String {
         if seeds.is_empty() {
             continue;
         }
-        let day0 = |m: &MethodResult, s: u64| m.seed(s).map_or(f64::NAN, |x| x.day0);
-        let (r0, b0) = (
-            mean_over(&seeds, &|s| day0(r, s)),
-            mean_over(&seeds, &|s| day0(b, s)),
-        );
+        // Every one of `seeds` was run by `m`.
+        let day0 = |m: &MethodResult| {
+            seeds
+                .iter()
+                .filter_map(|&s| m.seed(s).map(|x| x.day0))
+                .sum::<f64>()
+                / seeds.len() as f64
+        };
+        let (r0, b0) = (day0(r), day0(b));
         let _ = writeln!(
             out,
             "\n{} starts at its base ({}): day-0 reward {r0:.4} against {}'s {b0:.4} ({:+.2} %).",
@@ -645,18 +645,13 @@ fn case_findings(results: &[MethodResult]) -> String {
             .filter_map(find)
             .filter_map(|r| {
                 let seeds = common(&[droop, r]);
-                (!seeds.is_empty()).then(|| {
-                    let (e, d) = (
-                        mean_over(&seeds, &|s| error_at(r, s)),
-                        mean_over(&seeds, &|s| error_at(droop, s)),
-                    );
-                    format!(
-                        "{} {e:.4} against the droop's {d:.4} ({:.0} % of its gap closed, {})",
-                        r.method.label(),
-                        100.0 * (1.0 - e / d),
-                        seeds_text(&seeds)
-                    )
-                })
+                let (e, d) = (r.mean_error(mbo, &seeds)?, droop.mean_error(mbo, &seeds)?);
+                Some(format!(
+                    "{} {e:.4} against the droop's {d:.4} ({:.0} % of its gap closed, {})",
+                    r.method.label(),
+                    100.0 * (1.0 - e / d),
+                    seeds_text(&seeds)
+                ))
             })
             .collect();
         if !closed.is_empty() {
