@@ -1,4 +1,4 @@
-//! Dense row-major kernels on faer (deterministic for a fixed thread count).
+//! Dense row-major kernels on faer (deterministic; one or two threads give the same bits).
 
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
@@ -60,8 +60,8 @@ pub(crate) fn view_mut(s: &mut [f32], rows: usize, cols: usize, rs: usize) -> Ma
 }
 
 /// How many threads the matmuls use: one (the default, on the calling thread), or two
-/// on a private pool, each computing half of the output columns (deterministic for a
-/// fixed thread count).
+/// on a private pool, each computing half of the output columns (every output element is
+/// the same dot product either way, so both give the same bits; tested).
 #[derive(Clone, Debug, Default)]
 pub(crate) struct Threads(Option<Arc<rayon::ThreadPool>>);
 
