@@ -86,6 +86,24 @@ impl Threads {
                 .map(Arc::new),
         )
     }
+
+    /// Runs `a` and `b`: side by side on the pool's two threads when there is one, else
+    /// `a` then `b` on the calling thread.
+    pub(crate) fn join<RA: Send, RB: Send>(
+        &self,
+        a: impl FnOnce() -> RA + Send,
+        b: impl FnOnce() -> RB + Send,
+    ) -> (RA, RB) {
+        match &self.0 {
+            Some(pool) => pool.join(a, b),
+            None => (a(), b()),
+        }
+    }
+
+    /// Whether there are two threads.
+    fn two(&self) -> bool {
+        self.0.is_some()
+    }
 }
 
 /// `C ← A B` (`add = false`) or `C ← C + A B` (`add = true`) for row-major `C`, computed
@@ -100,17 +118,16 @@ pub(crate) fn gemm<'a, 'b>(
 ) {
     let acc = if add { Accum::Add } else { Accum::Replace };
     let (bt, at) = (b.t(), a.t());
-    match &par.0 {
-        Some(pool) if dst_t.nrows() >= SPLIT_MIN_COLS => {
-            let h = dst_t.nrows() / 2;
-            let (d0, d1) = dst_t.split_at_row_mut(h);
-            let (b0, b1) = bt.split_at_row(h);
-            pool.join(
-                || matmul(d0, acc, b0, at, 1.0f32, Par::Seq),
-                || matmul(d1, acc, b1, at, 1.0f32, Par::Seq),
-            );
-        }
-        _ => matmul(dst_t, acc, bt, at, 1.0f32, Par::Seq),
+    if par.two() && dst_t.nrows() >= SPLIT_MIN_COLS {
+        let h = dst_t.nrows() / 2;
+        let (d0, d1) = dst_t.split_at_row_mut(h);
+        let (b0, b1) = bt.split_at_row(h);
+        par.join(
+            || matmul(d0, acc, b0, at, 1.0f32, Par::Seq),
+            || matmul(d1, acc, b1, at, 1.0f32, Par::Seq),
+        );
+    } else {
+        matmul(dst_t, acc, bt, at, 1.0f32, Par::Seq);
     }
 }
 

@@ -60,4 +60,4 @@ impl From<dfdx::tensor::CpuError> for NnError {
     }
 }
 
-pub(crate) use kernels::all_finite;
+pub(crate) use kernels::{all_finite, Threads};

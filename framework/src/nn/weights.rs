@@ -590,6 +590,14 @@ impl Workspace {
             par: Threads::new(threads),
         }
     }
+
+    /// A workspace whose matmuls run on `par` (shared with its other users).
+    pub(crate) fn sharing(par: &Threads) -> Self {
+        Self {
+            bufs: Vec::new(),
+            par: par.clone(),
+        }
+    }
 }
 
 /// Activations of a training forward pass and the scratch of its backward pass, reused

@@ -18,7 +18,7 @@ use crate::buffer::Batch;
 use crate::checkpoint::{Checkpoint, CheckpointError};
 use crate::env::{Environment, RewardSpec};
 use crate::learner::{LearnError, Learner, UpdateStats};
-use crate::nn::{all_finite, Adam, MlpShape, MlpWeights, TrainWorkspace, Workspace};
+use crate::nn::{all_finite, Adam, MlpShape, MlpWeights, Threads, TrainWorkspace, Workspace};
 use crate::residual::PersistActor;
 use crate::SeededRng;
 use rand::{Rng, SeedableRng};
@@ -51,17 +51,42 @@ pub struct Sac {
 /// Buffers of one update, reused from update to update.
 #[derive(Debug, Default)]
 struct Scratch {
-    /// Critic input rows `(u, x)`.
+    critic: CriticStep,
+    actor: ActorStep,
+    /// Bootstrapped targets (`γ > 0`).
+    u_next: Vec<f32>,
+    lp_next: Vec<f32>,
+    ws: Workspace,
+    /// With two threads the critic step runs beside the actor step, and the critics'
+    /// optimiser step beside the actor's (each matmul of a step on one thread); with one,
+    /// one after the other. Both give the same bits.
+    tasks: Threads,
+}
+
+/// Buffers of the critic step.
+#[derive(Debug, Default)]
+struct CriticStep {
+    /// Critic input rows `(u, x)` of the batch.
     rows: Vec<f32>,
     /// Critic targets, `B × T·K`.
     y: Vec<f32>,
     /// `∂L/∂Q`, `B × T·K`.
     dq: Vec<f32>,
-    /// The critics' trace (critic step, then the actor step's critic pass).
+    tr: TrainWorkspace,
+    grads: Vec<f32>,
+}
+
+/// Buffers of the actor step.
+#[derive(Debug, Default)]
+struct ActorStep {
+    /// Critic input rows `(u, x)` with the actor's `u`.
+    rows: Vec<f32>,
+    /// `∂L/∂Q`, `B × T·K`.
+    dq: Vec<f32>,
+    /// The critics' trace of the actor step.
     critic_tr: TrainWorkspace,
-    critic_grads: Vec<f32>,
-    actor_tr: TrainWorkspace,
-    actor_grads: Vec<f32>,
+    tr: TrainWorkspace,
+    grads: Vec<f32>,
     /// Noise `ξ`, `tanh z`, `σ`, `u` of the actor step, `B × m` each.
     xi: Vec<f32>,
     th: Vec<f32>,
@@ -71,10 +96,185 @@ struct Scratch {
     /// `∂L/∂u`, `B × m`, and `∂L/∂(μ, z)`, `B × 2m`.
     du: Vec<f32>,
     dout: Vec<f32>,
-    /// Bootstrapped targets (`γ > 0`).
-    u_next: Vec<f32>,
-    lp_next: Vec<f32>,
-    ws: Workspace,
+}
+
+/// The constants of the actor's loss in one update.
+struct ActorLoss<'a> {
+    /// Action dimension `m`, reward components `K`, twins per component `T`.
+    m: usize,
+    k: usize,
+    twins: usize,
+    /// Bounds of `log σ`.
+    log_std_min: f32,
+    log_std_max: f32,
+    /// Temperature `α`.
+    alpha: f32,
+    /// Component weights `w_k`.
+    weights: &'a [f32],
+}
+
+impl CriticStep {
+    /// Gradients of `L = (1/B) Σ (Q − y)²` on the critics `net` (`K` components, `T`
+    /// twins each) into `self.grads`, for the targets already in `self.y`; returns the
+    /// loss per component (mean over twins).
+    fn grads(
+        &mut self,
+        net: &MlpWeights,
+        batch: &Batch,
+        k: usize,
+        t: usize,
+    ) -> Result<Vec<f64>, LearnError> {
+        let b = batch.len;
+        let tk = t * k;
+        Sac::critic_rows(&batch.u, &batch.input, b, &mut self.rows);
+        let q = net.forward_traced(&self.rows, b, &mut self.tr)?;
+        let mut closs = vec![0.0f64; k];
+        let scale = 2.0 / b as f32;
+        self.dq.clear();
+        for (j, (qq, yy)) in q.iter().zip(&self.y).enumerate() {
+            let e = qq - yy;
+            closs[j % tk % k] += f64::from(e * e);
+            self.dq.push(scale * e);
+        }
+        for c in &mut closs {
+            *c /= (b * t) as f64;
+        }
+        if !closs.iter().all(|c| c.is_finite()) || !all_finite(&self.dq) {
+            return Err(LearnError::NonFinite("critic loss"));
+        }
+        net.backward_traced(
+            &self.rows,
+            &mut self.tr,
+            &self.dq,
+            Some(&mut self.grads),
+            None,
+        )?;
+        if !all_finite(&self.grads) {
+            return Err(LearnError::NonFinite("critic gradient"));
+        }
+        Ok(closs)
+    }
+}
+
+impl ActorStep {
+    /// Gradients of `L = (1/B) Σ [α log π(u|x) − Σ_k w_k min_j Q_{k,j}(x, u)]` on the
+    /// actor `actor` into `self.grads`, `u = tanh(μ + σ ⊙ ξ)` with `ξ` drawn from `rng`,
+    /// through the critics `critic` as they are (not yet updated); `log π` per row into
+    /// `self.logp`. Returns the loss.
+    fn grads(
+        &mut self,
+        actor: &MlpWeights,
+        critic: &MlpWeights,
+        rng: &mut SeededRng,
+        batch: &Batch,
+        c: &ActorLoss<'_>,
+    ) -> Result<f64, LearnError> {
+        let (b, m, k, t) = (batch.len, c.m, c.k, c.twins);
+        let tk = t * k;
+        if t > 2 {
+            return Err(LearnError::Batch("at most two twins per component".into()));
+        }
+        let (lo, hi) = (c.log_std_min, c.log_std_max);
+        let half = 0.5 * (hi - lo);
+        let alpha = c.alpha;
+        let out = actor.forward_traced(&batch.input, b, &mut self.tr)?;
+        self.xi.clear();
+        self.xi
+            .extend((0..b * m).map(|_| -> f32 { rng.sample(StandardNormal) }));
+        for v in [&mut self.th, &mut self.sd, &mut self.u] {
+            v.resize(b * m, 0.0);
+        }
+        self.logp.clear();
+        for (r, row) in out.chunks_exact(2 * m).enumerate() {
+            let mut lp = 0.0f32;
+            for i in 0..m {
+                let j = r * m + i;
+                let (mu, z, xi) = (row[i], row[m + i], self.xi[j]);
+                let th = z.tanh();
+                let ls = (th + 1.0) * half + lo;
+                let sd = ls.exp();
+                let p = mu + sd * xi;
+                lp += squashed_log_prob(xi, ls, p);
+                self.th[j] = th;
+                self.sd[j] = sd;
+                self.u[j] = p.tanh();
+            }
+            self.logp.push(lp);
+        }
+        if !all_finite(&self.logp) || !all_finite(&self.u) {
+            return Err(LearnError::NonFinite("actor loss"));
+        }
+        // Q(x, u) on the critics as they are, and ∂L/∂Q through the minimum over twins
+        // (ties split the gradient, as dfdx's `minimum`).
+        Sac::critic_rows(&self.u, &batch.input, b, &mut self.rows);
+        let q = critic.forward_traced(&self.rows, b, &mut self.critic_tr)?;
+        let inv_b = 1.0 / b as f32;
+        self.dq.clear();
+        self.dq.resize(b * tk, 0.0);
+        let mut loss = 0.0f64;
+        for r in 0..b {
+            let qr = &q[r * tk..(r + 1) * tk];
+            let mut qw = 0.0f32;
+            for kk in 0..k {
+                let mut g = -c.weights[kk] * inv_b;
+                let acc = if t == 2 {
+                    let (x, y) = (qr[kk], qr[k + kk]);
+                    let (dx, dy) = if x < y {
+                        (1.0, 0.0)
+                    } else if x > y {
+                        (0.0, 1.0)
+                    } else {
+                        (0.5, 0.5)
+                    };
+                    self.dq[r * tk + k + kk] = g * dy;
+                    g *= dx;
+                    x.min(y)
+                } else {
+                    qr[kk]
+                };
+                self.dq[r * tk + kk] = g;
+                qw += acc * c.weights[kk];
+            }
+            loss += f64::from(self.logp[r] * alpha - qw);
+        }
+        loss /= b as f64;
+        if !loss.is_finite() {
+            return Err(LearnError::NonFinite("actor loss"));
+        }
+        self.du.resize(b * m, 0.0);
+        critic.backward_traced(
+            &self.rows,
+            &mut self.critic_tr,
+            &self.dq,
+            None,
+            Some((0..m, &mut self.du)),
+        )?;
+        // back through u = tanh(p), p = μ + σ ξ, log σ = lo + (hi − lo)(tanh z + 1)/2 and
+        // log π = Σ [c − log σ + 2p + 2 softplus(−2p)] (∂/∂p = 2 tanh p)
+        let g_lp = alpha * inv_b;
+        self.dout.resize(b * 2 * m, 0.0);
+        for r in 0..b {
+            for i in 0..m {
+                let j = r * m + i;
+                let u = self.u[j];
+                let dp = self.du[j] * (1.0 - u * u) + g_lp * (2.0 * u);
+                let dls = dp * self.xi[j] * self.sd[j] - g_lp;
+                self.dout[r * 2 * m + i] = dp;
+                self.dout[r * 2 * m + m + i] = dls * half * (1.0 - self.th[j] * self.th[j]);
+            }
+        }
+        actor.backward_traced(
+            &batch.input,
+            &mut self.tr,
+            &self.dout,
+            Some(&mut self.grads),
+            None,
+        )?;
+        if !all_finite(&self.grads) {
+            return Err(LearnError::NonFinite("actor gradient"));
+        }
+        Ok(loss)
+    }
 }
 
 /// What an update applies once everything is known to be finite.
@@ -149,12 +349,18 @@ impl Sac {
         let weights: Vec<f32> = spec.weights().iter().map(|&x| x as f32).collect();
         let weight_sum = weights.iter().sum();
         let target_entropy = cfg.target_entropy.unwrap_or(-(act_dim as f64)) as f32;
+        let tasks = Threads::new(cfg.threads);
         let s = Scratch {
-            critic_tr: TrainWorkspace::with_threads(cfg.threads),
-            actor_tr: TrainWorkspace::with_threads(cfg.threads),
-            critic_grads: vec![0.0; nc],
-            actor_grads: vec![0.0; na],
-            ws: Workspace::with_threads(cfg.threads),
+            critic: CriticStep {
+                grads: vec![0.0; nc],
+                ..Default::default()
+            },
+            actor: ActorStep {
+                grads: vec![0.0; na],
+                ..Default::default()
+            },
+            ws: Workspace::sharing(&tasks),
+            tasks,
             ..Default::default()
         };
         Ok(Self {
@@ -244,13 +450,14 @@ impl Sac {
         }
     }
 
-    /// Critic regression targets `y` into `s.y`, `B × T·K`, column `t·K + k`.
+    /// Critic regression targets `y` into the critic step's `y`, `B × T·K`, column `t·K + k`.
     fn targets(&mut self, batch: &Batch) -> Result<(), LearnError> {
         let (b, k, t) = (batch.len, self.spec.len(), self.twins);
         let tk = t * k;
         let s = &mut self.s;
-        s.y.clear();
-        s.y.resize(b * tk, 0.0);
+        let y = &mut s.critic.y;
+        y.clear();
+        y.resize(b * tk, 0.0);
         let gamma = self.cfg.gamma as f32;
         let mut next_q: &[f32] = &[];
         if gamma > 0.0 {
@@ -262,13 +469,13 @@ impl Sac {
                 &mut s.u_next,
                 &mut s.lp_next,
             )?;
-            Self::critic_rows(&s.u_next, &batch.next_input, b, &mut s.rows);
+            Self::critic_rows(&s.u_next, &batch.next_input, b, &mut s.critic.rows);
             let target = self
                 .critics
                 .target
                 .as_ref()
                 .ok_or(LearnError::Batch("no target critics".into()))?;
-            next_q = target.forward(&s.rows, b, &mut s.ws)?;
+            next_q = target.forward(&s.critic.rows, b, &mut s.ws)?;
         }
         let mut qmin = vec![0.0f32; k];
         for r in 0..b {
@@ -284,171 +491,41 @@ impl Sac {
                         * (qk - self.alpha * s.lp_next[r] / self.weight_sum);
                 }
                 for tt in 0..t {
-                    s.y[r * tk + tt * k + kk] = v;
+                    y[r * tk + tt * k + kk] = v;
                 }
             }
         }
-        if !all_finite(&s.y) {
+        if !all_finite(y) {
             return Err(LearnError::NonFinite("critic target"));
         }
         Ok(())
     }
 
-    /// Critic gradients of `L = (1/B) Σ (Q − y)²` into `s.critic_grads`; returns the
-    /// loss per component (mean over twins).
-    fn critic_grads(&mut self, batch: &Batch) -> Result<Vec<f64>, LearnError> {
-        let (b, k, t) = (batch.len, self.spec.len(), self.twins);
-        let tk = t * k;
-        let s = &mut self.s;
-        Self::critic_rows(&batch.u, &batch.input, b, &mut s.rows);
-        let net = &self.critics.net;
-        let q = net.forward_traced(&s.rows, b, &mut s.critic_tr)?;
-        let mut closs = vec![0.0f64; k];
-        let scale = 2.0 / b as f32;
-        s.dq.clear();
-        for (j, (qq, yy)) in q.iter().zip(&s.y).enumerate() {
-            let e = qq - yy;
-            closs[j % tk % k] += f64::from(e * e);
-            s.dq.push(scale * e);
-        }
-        for c in &mut closs {
-            *c /= (b * t) as f64;
-        }
-        if !closs.iter().all(|c| c.is_finite()) || !all_finite(&s.dq) {
-            return Err(LearnError::NonFinite("critic loss"));
-        }
-        net.backward_traced(
-            &s.rows,
-            &mut s.critic_tr,
-            &s.dq,
-            Some(&mut s.critic_grads),
-            None,
-        )?;
-        if !all_finite(&s.critic_grads) {
-            return Err(LearnError::NonFinite("critic gradient"));
-        }
-        Ok(closs)
-    }
-
-    /// Actor gradients of `L = (1/B) Σ [α log π(u|x) − Σ_k w_k min_j Q_{k,j}(x, u)]` into
-    /// `s.actor_grads`, `u = tanh(μ + σ ⊙ ξ)`, through the current (not yet updated)
-    /// critics; `log π` per row into `s.logp`. Returns the loss.
-    fn actor_grads(&mut self, batch: &Batch) -> Result<f64, LearnError> {
-        let (b, m, k, t) = (batch.len, self.act_dim, self.spec.len(), self.twins);
-        let tk = t * k;
-        if t > 2 {
-            return Err(LearnError::Batch("at most two twins per component".into()));
-        }
-        let (lo, hi) = (self.cfg.log_std_min, self.cfg.log_std_max);
-        let half = 0.5 * (hi - lo);
-        let alpha = self.alpha;
-        let s = &mut self.s;
-        let actor = &self.actor.net;
-        let out = actor.forward_traced(&batch.input, b, &mut s.actor_tr)?;
-        s.xi.clear();
-        s.xi.extend((0..b * m).map(|_| -> f32 { self.rng.sample(StandardNormal) }));
-        for v in [&mut s.th, &mut s.sd, &mut s.u] {
-            v.resize(b * m, 0.0);
-        }
-        s.logp.clear();
-        for (r, row) in out.chunks_exact(2 * m).enumerate() {
-            let mut lp = 0.0f32;
-            for i in 0..m {
-                let j = r * m + i;
-                let (mu, z, xi) = (row[i], row[m + i], s.xi[j]);
-                let th = z.tanh();
-                let ls = (th + 1.0) * half + lo;
-                let sd = ls.exp();
-                let p = mu + sd * xi;
-                lp += squashed_log_prob(xi, ls, p);
-                s.th[j] = th;
-                s.sd[j] = sd;
-                s.u[j] = p.tanh();
-            }
-            s.logp.push(lp);
-        }
-        if !all_finite(&s.logp) || !all_finite(&s.u) {
-            return Err(LearnError::NonFinite("actor loss"));
-        }
-        // Q(x, u) on the critics as they are, and ∂L/∂Q through the minimum over twins
-        // (ties split the gradient, as dfdx's `minimum`).
-        Self::critic_rows(&s.u, &batch.input, b, &mut s.rows);
-        let critic = &self.critics.net;
-        let q = critic.forward_traced(&s.rows, b, &mut s.critic_tr)?;
-        let inv_b = 1.0 / b as f32;
-        s.dq.clear();
-        s.dq.resize(b * tk, 0.0);
-        let mut loss = 0.0f64;
-        for r in 0..b {
-            let qr = &q[r * tk..(r + 1) * tk];
-            let mut qw = 0.0f32;
-            for kk in 0..k {
-                let mut g = -self.weights[kk] * inv_b;
-                let acc = if t == 2 {
-                    let (x, y) = (qr[kk], qr[k + kk]);
-                    let (dx, dy) = if x < y {
-                        (1.0, 0.0)
-                    } else if x > y {
-                        (0.0, 1.0)
-                    } else {
-                        (0.5, 0.5)
-                    };
-                    s.dq[r * tk + k + kk] = g * dy;
-                    g *= dx;
-                    x.min(y)
-                } else {
-                    qr[kk]
-                };
-                s.dq[r * tk + kk] = g;
-                qw += acc * self.weights[kk];
-            }
-            loss += f64::from(s.logp[r] * alpha - qw);
-        }
-        loss /= b as f64;
-        if !loss.is_finite() {
-            return Err(LearnError::NonFinite("actor loss"));
-        }
-        s.du.resize(b * m, 0.0);
-        critic.backward_traced(
-            &s.rows,
-            &mut s.critic_tr,
-            &s.dq,
-            None,
-            Some((0..m, &mut s.du)),
-        )?;
-        // back through u = tanh(p), p = μ + σ ξ, log σ = lo + (hi − lo)(tanh z + 1)/2 and
-        // log π = Σ [c − log σ + 2p + 2 softplus(−2p)] (∂/∂p = 2 tanh p)
-        let g_lp = alpha * inv_b;
-        s.dout.resize(b * 2 * m, 0.0);
-        for r in 0..b {
-            for i in 0..m {
-                let j = r * m + i;
-                let u = s.u[j];
-                let dp = s.du[j] * (1.0 - u * u) + g_lp * (2.0 * u);
-                let dls = dp * s.xi[j] * s.sd[j] - g_lp;
-                s.dout[r * 2 * m + i] = dp;
-                s.dout[r * 2 * m + m + i] = dls * half * (1.0 - s.th[j] * s.th[j]);
-            }
-        }
-        actor.backward_traced(
-            &batch.input,
-            &mut s.actor_tr,
-            &s.dout,
-            Some(&mut s.actor_grads),
-            None,
-        )?;
-        if !all_finite(&s.actor_grads) {
-            return Err(LearnError::NonFinite("actor gradient"));
-        }
-        Ok(loss)
-    }
-
     /// Everything of an update that changes no weights.
     fn compute(&mut self, batch: &Batch) -> Result<Pending, LearnError> {
         self.targets(batch)?;
-        let critic_loss = self.critic_grads(batch)?;
-        let actor_loss = self.actor_grads(batch)?;
-        let logp = &self.s.logp;
+        let (k, twins) = (self.spec.len(), self.twins);
+        let loss = ActorLoss {
+            m: self.act_dim,
+            k,
+            twins,
+            log_std_min: self.cfg.log_std_min,
+            log_std_max: self.cfg.log_std_max,
+            alpha: self.alpha,
+            weights: &self.weights,
+        };
+        let (critic, actor, s, rng) = (
+            &self.critics.net,
+            &self.actor.net,
+            &mut self.s,
+            &mut self.rng,
+        );
+        let (critic_loss, actor_loss) = s.tasks.join(
+            || s.critic.grads(critic, batch, k, twins),
+            || s.actor.grads(actor, critic, rng, batch, &loss),
+        );
+        let (critic_loss, actor_loss) = (critic_loss?, actor_loss?);
+        let logp = &self.s.actor.logp;
         let sum = logp.iter().sum::<f32>();
         let entropy = -f64::from(sum) / logp.len() as f64;
         let alpha = if self.cfg.autotune_alpha {
@@ -600,14 +677,22 @@ impl Learner for Sac {
             }
         };
         // Everything is finite: apply every step (these cannot fail, sizes are fixed).
-        self.critic_opt
-            .step(&mut self.critics.net.data, &self.s.critic_grads)?;
-        if let Some(target) = self.critics.target.as_mut() {
-            target.polyak_from(&self.critics.net, self.cfg.tau as f32)?;
-        }
-        // In place when no one else holds the actor's weights (a copy otherwise).
-        let actor = Arc::make_mut(&mut self.actor.net);
-        self.actor_opt.step(&mut actor.data, &self.s.actor_grads)?;
+        let tau = self.cfg.tau as f32;
+        let (critics, critic_opt, s) = (&mut self.critics, &mut self.critic_opt, &self.s);
+        let (actor, actor_opt) = (&mut self.actor.net, &mut self.actor_opt);
+        let (critic_step, actor_step) = s.tasks.join(
+            || -> Result<(), LearnError> {
+                critic_opt.step(&mut critics.net.data, &s.critic.grads)?;
+                if let Some(target) = critics.target.as_mut() {
+                    target.polyak_from(&critics.net, tau)?;
+                }
+                Ok(())
+            },
+            // In place when no one else holds the actor's weights (a copy otherwise).
+            || actor_opt.step(&mut Arc::make_mut(actor).data, &s.actor.grads),
+        );
+        critic_step?;
+        actor_step?;
         if let Some((opt, la, a)) = p.alpha {
             self.alpha_opt = opt;
             self.log_alpha = la;
@@ -862,17 +947,14 @@ mod tests {
         for _ in 0..30 {
             sac.update(&batch).unwrap();
         }
+        // Gradients of one update, nothing applied yet.
         let rng0 = sac.rng.clone();
-        sac.targets(&batch).unwrap();
-        let y = sac.s.y.clone();
-        sac.critic_grads(&batch).unwrap();
-        let want = dfdx_critic_grads(&sac, &batch, &y);
-        rel_close(&sac.s.critic_grads, &want, 1e-4, "critic gradient");
-        sac.actor_grads(&batch).unwrap();
-        let xi = sac.s.xi.clone();
-        let (want, logp) = dfdx_actor_grads(&sac, &batch, &xi);
-        rel_close(&sac.s.logp, &logp, 1e-5, "log pi");
-        rel_close(&sac.s.actor_grads, &want, 1e-4, "actor gradient");
+        sac.compute(&batch).unwrap();
+        let want = dfdx_critic_grads(&sac, &batch, &sac.s.critic.y);
+        rel_close(&sac.s.critic.grads, &want, 1e-4, "critic gradient");
+        let (want, logp) = dfdx_actor_grads(&sac, &batch, &sac.s.actor.xi);
+        rel_close(&sac.s.actor.logp, &logp, 1e-5, "log pi");
+        rel_close(&sac.s.actor.grads, &want, 1e-4, "actor gradient");
         sac.rng = rng0;
     }
 
