@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use vvc::experiment::run::{DayRow, StepRow};
 use vvc::experiment::{
-    run, write_report, BaseKind, Method, Preset, RunConfig, RunContext, RunError,
+    run, write_report, BaseKind, Method, Preset, RunConfig, RunContext, RunError, Steps,
 };
 
 /// A small, fast configuration: 2 days, learning from step 96, small networks.
@@ -165,9 +165,10 @@ fn every_method_runs_and_rdrl_starts_at_its_base() {
 #[test]
 fn same_seed_same_results_and_resume_after_interruption() {
     let dir = out_dir("resume");
+    let told = std::sync::Mutex::new(Vec::new());
     let ctx = RunContext {
         out_dir: &dir,
-        progress: &|_| {},
+        progress: &|s| told.lock().unwrap().push(s),
         checkpoint_every_s: 0.0,
     };
     let cfg = small(Method::Rdrl {
@@ -177,13 +178,26 @@ fn same_seed_same_results_and_resume_after_interruption() {
     let run_dir = dir.join(cfg.name());
     let first = run(&cfg, &ctx).unwrap();
     let steps = std::fs::read(run_dir.join("steps.csv")).unwrap();
+    // Every step was done here, each told once.
+    let done: u64 = told
+        .lock()
+        .unwrap()
+        .drain(..)
+        .map(|s| match s {
+            Steps::Done(n) => n,
+            Steps::Earlier(_) => panic!("a fresh run reported earlier steps"),
+        })
+        .sum();
+    assert_eq!(done, first.steps);
 
-    // A finished run is not redone: the same summary comes back, files untouched.
+    // A finished run is not redone: the same summary comes back, files untouched, and
+    // the progress display hears of its steps as earlier work (not at this run's rate).
     let mtime = std::fs::metadata(run_dir.join("steps.csv"))
         .unwrap()
         .modified()
         .unwrap();
     assert_eq!(run(&cfg, &ctx).unwrap(), first);
+    assert_eq!(*told.lock().unwrap(), [Steps::Earlier(first.steps)]);
     assert_eq!(
         std::fs::metadata(run_dir.join("steps.csv"))
             .unwrap()

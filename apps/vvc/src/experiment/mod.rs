@@ -16,4 +16,4 @@ pub use grid::{execute, parse_shard, shard, units, GridSpec, Unit};
 pub use preset::Preset;
 pub use provenance::Provenance;
 pub use report::{write_report, ReportFiles};
-pub use run::{run, RunContext, RunError, RunSummary, CHECKPOINT_FILE};
+pub use run::{run, RunContext, RunError, RunSummary, Steps, CHECKPOINT_FILE};

@@ -185,11 +185,21 @@ pub struct RunContext<'a> {
     /// The output directory (`runs/`); each run writes `<out>/<name>/`, caches go to
     /// `<out>/cache/`, locks to `<out>/.locks/`.
     pub out_dir: &'a Path,
-    /// Called with the number of environment steps just done (for a progress display).
-    pub progress: &'a (dyn Fn(u64) + Sync),
+    /// Told of environment steps as they are done (for a progress display).
+    pub progress: &'a (dyn Fn(Steps) + Sync),
     /// Minimum wall time between two checkpoints of a learning run, seconds; checkpoints
     /// are written at day boundaries, so `0` writes one every simulated day.
     pub checkpoint_every_s: f64,
+}
+
+/// Environment steps a progress display is told of.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Steps {
+    /// Done by this process.
+    Done(u64),
+    /// Done by an earlier process: a finished run found on disk, or the part of a run
+    /// resumed from its checkpoint (they move the position, not the rate).
+    Earlier(u64),
 }
 
 /// The loaded pieces every method needs, and the configuration they resolve.
@@ -221,7 +231,7 @@ pub fn run(cfg: &RunConfig, ctx: &RunContext<'_>) -> Result<RunSummary, RunError
     let _lock = FileLock::acquire(&ctx.out_dir.join(".locks").join(format!("{name}.lock")))?;
     let steps = setup.resolved.train.total_steps;
     if let Some(done) = finished(&dir, &setup.provenance)? {
-        (ctx.progress)(steps);
+        (ctx.progress)(Steps::Earlier(steps));
         return Ok(done);
     }
     // A first stage is a run of its own, resumable and reusable by other boosts.
@@ -454,7 +464,7 @@ fn model_based_rows(
 ) -> Result<(Vec<StepRow>, Rates), RunError> {
     let cfg = &setup.resolved;
     let table = action_table(setup, cfg.method, ctx)?;
-    (ctx.progress)(table.rows.len() as u64);
+    (ctx.progress)(Steps::Done(table.rows.len() as u64));
     let rate = (table.compute_s > 0.0).then(|| table.rows.len() as f64 / table.compute_s);
     let rows = table
         .rows
@@ -531,7 +541,7 @@ fn droop_rows(setup: &Setup, ctx: &RunContext<'_>) -> Result<(Vec<StepRow>, Rate
         });
         obs = st.obs;
         if (k + 1) % STEPS_PER_DAY == 0 {
-            (ctx.progress)(STEPS_PER_DAY as u64);
+            (ctx.progress)(Steps::Done(STEPS_PER_DAY as u64));
         }
     }
     let rate = steps as f64 / started.elapsed().as_secs_f64().max(1e-9);
@@ -806,13 +816,13 @@ impl StageRun<'_> {
             }
             recorder.resumed_rows = recorder.rows.len();
             recorder.earlier_wall_s = ckpt.meta::<f64>(WALL_META).ok();
-            (self.ctx.progress)(trainer.steps_done());
+            (self.ctx.progress)(Steps::Earlier(trainer.steps_done()));
         }
         let mut last_checkpoint = Instant::now();
         while !trainer.is_finished() {
             let rec = trainer.step().map_err(train_err)?;
             recorder.record(&rec);
-            (self.ctx.progress)(1);
+            (self.ctx.progress)(Steps::Done(1));
             let day_end = rec.step % STEPS_PER_DAY as u64 == 0;
             if day_end
                 && !trainer.is_finished()

@@ -6,6 +6,7 @@ use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use indicatif::{ProgressBar, ProgressStyle};
+use vvc::experiment::Steps;
 
 /// How often a non-terminal progress line is printed.
 const LOG_EVERY: Duration = Duration::from_secs(30);
@@ -19,7 +20,10 @@ pub struct Progress {
 struct LogState {
     label: String,
     total: u64,
+    /// Steps done, by this process or earlier ones.
     done: u64,
+    /// Steps done by this process (the rate's numerator).
+    here: u64,
     started: Instant,
     last: Instant,
 }
@@ -46,24 +50,34 @@ impl Progress {
                 label: label.to_string(),
                 total,
                 done: 0,
+                here: 0,
                 started: now,
                 last: now,
             })),
         }
     }
 
-    /// `n` more steps done.
-    pub fn inc(&self, n: u64) {
+    /// More steps done: the rate and ETA count only those done by this process (a resumed
+    /// run's earlier steps are not done at the rate of this one).
+    pub fn inc(&self, steps: Steps) {
+        let (n, here) = match steps {
+            Steps::Done(n) => (n, n),
+            Steps::Earlier(n) => (n, 0),
+        };
         self.bar.inc(n);
+        if here == 0 {
+            self.bar.reset_eta();
+        }
         let Some(log) = &self.log else { return };
         let mut s = log.lock().unwrap_or_else(|e| e.into_inner());
         s.done += n;
+        s.here += here;
         if s.last.elapsed() < LOG_EVERY {
             return;
         }
         s.last = Instant::now();
         let secs = s.started.elapsed().as_secs_f64();
-        let rate = s.done as f64 / secs.max(1e-9);
+        let rate = s.here as f64 / secs.max(1e-9);
         let eta = s.total.saturating_sub(s.done) as f64 / rate.max(1e-9);
         eprintln!(
             "{}: {}/{} steps ({:.1} %), {rate:.1} steps/s, elapsed {}, ETA {}",
