@@ -78,10 +78,11 @@ pub struct SacConfig {
     pub actor_last_layer_init: f32,
     /// Seed of the initial weights and the update noise. Default `0`.
     pub seed: u64,
-    /// Threads of the update's matmuls: `1` (default, so parallel runs scale over
-    /// cores) or `2` (each matmul's output columns split over two threads; more are
-    /// capped at two). Each output element is the same dot product in the same order
-    /// either way, so the results are the same bits for one or two threads (tested).
+    /// Threads of an update: `1` (default, so parallel runs scale over cores) or `2` (the
+    /// critic step beside the actor step and the two Adam steps side by side, each matmul
+    /// on one thread; inference matmuls split their output columns; more are capped at
+    /// two). The same operations run in the same order either way, so the results are the
+    /// same bits for one or two threads (tested).
     pub threads: usize,
 }
 

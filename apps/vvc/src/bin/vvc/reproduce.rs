@@ -60,7 +60,7 @@ pub struct Args {
     /// day boundaries; 0 = every simulated day). A rerun of the same command resumes.
     #[arg(long, default_value_t = 60.0, allow_negative_numbers = true)]
     checkpoint_every: f64,
-    /// Threads of each SAC update's matmuls, 1 or 2 (the results are the same bits): 2
+    /// Threads of each SAC update, 1 or 2 (the results are the same bits): 2
     /// helps when fewer runs than cores are left, e.g. `--jobs 1 --threads 2` [default: 1].
     #[arg(long, default_value_t = 1)]
     threads: usize,

@@ -56,7 +56,7 @@ pub struct Args {
     /// day boundaries; 0 = every simulated day). A rerun of the same command resumes.
     #[arg(long, default_value_t = 60.0, allow_negative_numbers = true)]
     checkpoint_every: f64,
-    /// Threads of each SAC update's matmuls, 1 or 2 (the results are the same bits, so a
+    /// Threads of each SAC update, 1 or 2 (the results are the same bits, so a
     /// run may be resumed with another count) [default: the configuration's, 1].
     #[arg(long)]
     threads: Option<usize>,
