@@ -1,6 +1,7 @@
 //! SAC update benches (owned by the framework work): one full update at the paper's
-//! 33-bus sizes (one and two matmul threads), beside faer's f32 matmul rate on a
-//! 128×512×512 product, and one whole learning step of a paper-preset run.
+//! 33-bus sizes (one and two threads), beside faer's f32 matmul rate on a
+//! 128×512×512 product, and one whole learning step of a paper-preset run (one and two
+//! threads).
 
 use criterion::{criterion_group, Criterion, Throughput};
 use faer::linalg::matmul::matmul;
@@ -115,7 +116,6 @@ fn sac_learning_step(c: &mut Criterion) {
             .expect("push");
     }
     let input = v(OBS + ACT, -1.0, 1.0);
-    let mut sac = Sac::new(SacConfig::rdrl_paper(), OBS, ACT, spec()).expect("sac");
     let mut rng = StdRng::seed_from_u64(2);
     let mut batch = Batch::default();
     let (mut u, mut u_test) = (vec![0.0f32; ACT], vec![0.0f32; ACT]);
@@ -124,19 +124,29 @@ fn sac_learning_step(c: &mut Criterion) {
         .warm_up_time(Duration::from_secs(3))
         .measurement_time(Duration::from_secs(20));
     g.throughput(Throughput::Elements(1));
-    g.bench_function("learning_step_33bus_4_updates_b128_buffer20k", |bch| {
-        bch.iter(|| {
-            for _ in 0..UPDATES_PER_STEP {
-                buffer
-                    .sample_into(BATCH, &mut rng, &mut batch)
-                    .expect("sample");
-                sac.update(&batch).expect("update");
-            }
-            let actor = sac.actor();
-            actor.sample(&input, &mut rng, &mut u).expect("act");
-            actor.mode(&input, &mut u_test).expect("mode");
-        })
-    });
+    for (threads, name) in [
+        (1, "learning_step_33bus_4_updates_b128_buffer20k"),
+        (2, "learning_step_33bus_4_updates_b128_buffer20k_threads2"),
+    ] {
+        let cfg = SacConfig {
+            threads,
+            ..SacConfig::rdrl_paper()
+        };
+        let mut sac = Sac::new(cfg, OBS, ACT, spec()).expect("sac");
+        g.bench_function(name, |bch| {
+            bch.iter(|| {
+                for _ in 0..UPDATES_PER_STEP {
+                    buffer
+                        .sample_into(BATCH, &mut rng, &mut batch)
+                        .expect("sample");
+                    sac.update(&batch).expect("update");
+                }
+                let actor = sac.actor();
+                actor.sample(&input, &mut rng, &mut u).expect("act");
+                actor.mode(&input, &mut u_test).expect("mode");
+            })
+        });
+    }
     g.finish();
 }
 
