@@ -10,7 +10,9 @@
 //! The update is all-or-nothing: the critic gradients, the actor gradients (against the
 //! critics as they were before this update) and the temperature gradient are computed
 //! and checked finite first; only then are the optimiser steps and the Polyak update
-//! applied. On error nothing changes, not even the learner's random stream.
+//! applied. On error nothing changes, not even the learner's random stream. Because the
+//! actor step reads only the weights as they were, it runs beside the critic step on two
+//! threads (`SacConfig::threads = 2`), and so do the two optimiser steps.
 
 use super::actor::squashed_log_prob;
 use super::{ConfigError, GaussianActor, SacConfig, SacCritics};
