@@ -68,7 +68,8 @@ struct Scratch {
 /// Buffers of the critic step.
 #[derive(Debug, Default)]
 struct CriticStep {
-    /// Critic input rows `(u, x)` of the batch.
+    /// Critic input rows `(u, x)` of the batch (for `γ > 0` first those of the next
+    /// states, for the targets).
     rows: Vec<f32>,
     /// Critic targets, `B × T·K`.
     y: Vec<f32>,

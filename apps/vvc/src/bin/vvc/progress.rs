@@ -65,7 +65,7 @@ impl Progress {
             Steps::Earlier(n) => (n, 0),
         };
         self.bar.inc(n);
-        if here == 0 {
+        if let Steps::Earlier(_) = steps {
             self.bar.reset_eta();
         }
         let Some(log) = &self.log else { return };
