@@ -602,9 +602,32 @@ fn case_findings(results: &[MethodResult]) -> String {
                 format!("{} {e:.4}{rel}", r.method.label())
             })
             .collect();
+        // With several seeds, the means can hide a seed on which the ordering breaks.
+        let per_seed = if seeds.len() > 1 {
+            let holding: Vec<u64> = seeds
+                .iter()
+                .copied()
+                .filter(|&s| {
+                    let e: Option<Vec<f64>> = chain.iter().map(|r| r.error_at(mbo, s)).collect();
+                    e.is_some_and(|e| e.windows(2).all(|w| w[0] < w[1]))
+                })
+                .collect();
+            format!(
+                " on the means; seed by seed it holds on {} of {}{}",
+                holding.len(),
+                seeds.len(),
+                if holding.is_empty() {
+                    String::new()
+                } else {
+                    format!(" ({})", seeds_text(&holding))
+                }
+            )
+        } else {
+            String::new()
+        };
         let _ = writeln!(
             out,
-            "\nFinal reward error, the paper's ordering BRDRL < RDRL < DRL ({}): {} — {}.",
+            "\nFinal reward error, the paper's ordering BRDRL < RDRL < DRL ({}): {} — {}{per_seed}.",
             seeds_text(&seeds),
             text.join(" "),
             if holds { "holds" } else { "does not hold" }
@@ -630,9 +653,17 @@ fn case_findings(results: &[MethodResult]) -> String {
                 / seeds.len() as f64
         };
         let (r0, b0) = (day0(r), day0(b));
+        // AMBO plans from the loads alone; the droop reads the bus voltages, which in a
+        // residual run the previous (exploring) training action made.
+        let why = if base == Method::Droop {
+            " — the droop is a feedback law: in the residual's run it reads the voltages \
+             the exploring training actions made, in its own run those its own actions made"
+        } else {
+            ""
+        };
         let _ = writeln!(
             out,
-            "\n{} starts at its base ({}): day-0 reward {r0:.4} against {}'s {b0:.4} ({:+.2} %).",
+            "\n{} starts at its base ({}): day-0 reward {r0:.4} against {}'s {b0:.4} ({:+.2} %){why}.",
             residual.label(),
             seeds_text(&seeds),
             base.label(),
@@ -888,6 +919,22 @@ mod tests {
             "{f}"
         );
         assert!(f.contains("does not hold"), "{f}");
+        assert!(
+            !f.contains("seed by seed"),
+            "one seed, no per-seed count: {f}"
+        );
+
+        // Two seeds: the means hold (0.10 < 0.15 < 0.30) while seed 1 breaks it
+        // (BRDRL 0.20 ≥ RDRL 0.10).
+        let mbo = result(Method::Mbo, &[(0, -4.0), (1, -4.0)], -4.0);
+        let drl = result(Method::Drl, &[(0, -4.3), (1, -4.3)], -20.0);
+        let rdrl = result(RDRL, &[(0, -4.2), (1, -4.1)], -4.5);
+        let brdrl = result(BRDRL, &[(0, -4.0), (1, -4.2)], -4.4);
+        let f = case_findings(&[mbo, drl, rdrl, brdrl]);
+        assert!(
+            f.contains("(seeds 0, 1): brdrl-l0.5-0.2 0.1000 < rdrl-l0.5 0.1500 < drl 0.3000 — holds on the means; seed by seed it holds on 1 of 2 (seed 0)."),
+            "{f}"
+        );
     }
 
     #[test]
@@ -901,7 +948,10 @@ mod tests {
             f.contains("rdrl-droop-l0.5 0.5000 against the droop's 2.0000 (75 % of its gap closed, seed 0)"),
             "{f}"
         );
-        assert!(f.contains("rdrl-droop-l0.5 starts at its base"), "{f}");
+        assert!(
+            f.contains("rdrl-droop-l0.5 starts at its base (seed 0): day-0 reward -6.0000 against droop's -6.0000 (+0.00 %) — the droop is a feedback law"),
+            "{f}"
+        );
         assert!(!f.contains("ordering"), "no DRL, no ordering: {f}");
     }
 }
