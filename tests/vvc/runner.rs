@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use vvc::experiment::run::{DayRow, StepRow};
 use vvc::experiment::{
-    run, write_report, BaseKind, Method, Preset, RunConfig, RunContext, RunError, Steps,
+    run, write_report, BaseKind, Method, Preset, RunConfig, RunContext, RunError, StepCount, Steps,
 };
 
 /// A small, fast configuration: 2 days, learning from step 96, small networks.
@@ -178,17 +178,25 @@ fn same_seed_same_results_and_resume_after_interruption() {
     let run_dir = dir.join(cfg.name());
     let first = run(&cfg, &ctx).unwrap();
     let steps = std::fs::read(run_dir.join("steps.csv")).unwrap();
-    // Every step was done here, each told once.
-    let done: u64 = told
-        .lock()
-        .unwrap()
-        .drain(..)
-        .map(|s| match s {
-            Steps::Done(n) => n,
+    // Every step was done here, each told once, with its kind: the first stage's and this
+    // stage's learning steps are those after `learning_starts`.
+    let mut done = StepCount::default();
+    for s in told.lock().unwrap().drain(..) {
+        match s {
+            Steps::Done { kind, n, seconds } => {
+                assert!(seconds >= 0.0 && seconds.is_finite(), "{seconds}");
+                done.add(kind, n);
+            }
             Steps::Earlier(_) => panic!("a fresh run reported earlier steps"),
-        })
-        .sum();
-    assert_eq!(done, first.steps);
+        }
+    }
+    assert_eq!(done, cfg.own_steps());
+    assert_eq!(done.total(), first.steps);
+    let starts = cfg.train.learning_starts;
+    assert!(
+        done.learning > 0 && done.learning == first.steps - starts,
+        "{done:?}"
+    );
 
     // A finished run is not redone: the same summary comes back, files untouched, and
     // the progress display hears of its steps as earlier work (not at this run's rate).
@@ -197,7 +205,7 @@ fn same_seed_same_results_and_resume_after_interruption() {
         .modified()
         .unwrap();
     assert_eq!(run(&cfg, &ctx).unwrap(), first);
-    assert_eq!(*told.lock().unwrap(), [Steps::Earlier(first.steps)]);
+    assert_eq!(*told.lock().unwrap(), [Steps::Earlier(cfg.own_steps())]);
     assert_eq!(
         std::fs::metadata(run_dir.join("steps.csv"))
             .unwrap()
@@ -269,8 +277,13 @@ fn shards_partition_the_grid_and_model_based_units_come_first() {
         .iter()
         .all(|u| u.runs[0].method.learns()));
     assert_eq!(
-        all.iter().map(|u| u.steps()).sum::<u64>(),
+        all.iter().map(|u| u.steps().total()).sum::<u64>(),
         4 * (2 + 1 + 10 * 2) * 28_800
+    );
+    // Of them the learning ones: after step 960 of each of the 1 + 10 · 2 learning runs.
+    assert_eq!(
+        all.iter().map(|u| u.steps().learning).sum::<u64>(),
+        4 * (1 + 10 * 2) * (28_800 - 960)
     );
     let names = |units: &[vvc::experiment::Unit]| -> Vec<String> {
         units.iter().map(|u| u.runs[0].name()).collect()

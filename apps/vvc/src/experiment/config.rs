@@ -11,7 +11,9 @@ use crate::device::Device;
 use crate::environment::{EnvConfig, VoltVarCurve};
 use crate::opf::OpfConfig;
 
+use super::progress::StepCount;
 use super::provenance::Provenance;
+use crate::profile::STEPS_PER_DAY;
 
 /// The base policy a residual method learns on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -311,6 +313,22 @@ impl RunConfig {
     /// Whether the method acts with (or on) the droop base.
     pub fn uses_droop(&self) -> bool {
         self.method == Method::Droop || self.method.base() == Some(BaseKind::Droop)
+    }
+
+    /// This run's own environment steps by kind (`env.days` of 96 steps; a learning
+    /// method's learner updates after step `train.learning_starts`), not counting a first stage.
+    pub fn own_steps(&self) -> StepCount {
+        StepCount::first(
+            (self.env.days * STEPS_PER_DAY) as u64,
+            self.method.learns().then_some(self.train.learning_starts),
+        )
+    }
+
+    /// The environment steps running this configuration executes: its own and, for a
+    /// boost, its first stage's.
+    pub fn steps(&self) -> StepCount {
+        let first = self.first_stage().map(|f| f.steps());
+        self.own_steps() + first.unwrap_or_default()
     }
 
     /// The configuration of the RDRL run a BRDRL run boosts (same everything, `λ1`).

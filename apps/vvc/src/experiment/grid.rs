@@ -13,9 +13,9 @@ use std::sync::Mutex;
 
 use super::config::{BaseKind, Method, RunConfig};
 use super::preset::Preset;
+use super::progress::StepCount;
 use super::run::{run, RunContext, RunError, RunSummary};
 use crate::device::Device;
-use crate::profile::STEPS_PER_DAY;
 
 /// What to run.
 #[derive(Debug, Clone, PartialEq)]
@@ -47,14 +47,9 @@ pub struct Unit {
 }
 
 impl Unit {
-    /// Environment steps the unit executes (a boost counts its first stage).
-    pub fn steps(&self) -> u64 {
-        self.runs
-            .iter()
-            .map(|r| {
-                (r.env.days * STEPS_PER_DAY) as u64 * if r.first_stage().is_some() { 2 } else { 1 }
-            })
-            .sum()
+    /// Environment steps the unit executes, by kind (a boost counts its first stage).
+    pub fn steps(&self) -> StepCount {
+        self.runs.iter().map(RunConfig::steps).sum()
     }
 }
 

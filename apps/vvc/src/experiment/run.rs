@@ -25,6 +25,7 @@ use super::cache::{cached_table, CacheError, TableSpec};
 use super::config::{BaseKind, Method, RunConfig};
 use super::io::{write_atomic, write_csv, write_json, FileLock, IoError};
 use super::plot::{line_chart, Chart, Series};
+use super::progress::{StepCount, StepKind, Steps};
 use super::provenance::Provenance;
 use crate::case::load_case;
 use crate::device::{paper_default_devices, DeviceSet};
@@ -192,16 +193,6 @@ pub struct RunContext<'a> {
     pub checkpoint_every_s: f64,
 }
 
-/// Environment steps a progress display is told of.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Steps {
-    /// Done by this process.
-    Done(u64),
-    /// Done by an earlier process: a finished run found on disk, or the part of a run
-    /// resumed from its checkpoint (they move the position, not the rate).
-    Earlier(u64),
-}
-
 /// The loaded pieces every method needs, and the configuration they resolve.
 struct Setup {
     net: Network,
@@ -229,9 +220,8 @@ pub fn run(cfg: &RunConfig, ctx: &RunContext<'_>) -> Result<RunSummary, RunError
     })?;
     let dir = ctx.out_dir.join(&name);
     let _lock = FileLock::acquire(&ctx.out_dir.join(".locks").join(format!("{name}.lock")))?;
-    let steps = setup.resolved.train.total_steps;
     if let Some(done) = finished(&dir, &setup.provenance)? {
-        (ctx.progress)(Steps::Earlier(steps));
+        (ctx.progress)(Steps::Earlier(setup.resolved.own_steps()));
         return Ok(done);
     }
     // A first stage is a run of its own, resumable and reusable by other boosts.
@@ -463,8 +453,13 @@ fn model_based_rows(
     ctx: &RunContext<'_>,
 ) -> Result<(Vec<StepRow>, Rates), RunError> {
     let cfg = &setup.resolved;
+    let started = Instant::now();
     let table = action_table(setup, cfg.method, ctx)?;
-    (ctx.progress)(Steps::Done(table.rows.len() as u64));
+    (ctx.progress)(Steps::Done {
+        kind: StepKind::Plain,
+        n: table.rows.len() as u64,
+        seconds: started.elapsed().as_secs_f64(),
+    });
     let rate = (table.compute_s > 0.0).then(|| table.rows.len() as f64 / table.compute_s);
     let rows = table
         .rows
@@ -516,6 +511,7 @@ fn droop_rows(setup: &Setup, ctx: &RunContext<'_>) -> Result<(Vec<StepRow>, Rate
         .reset(Some(cfg.seed))
         .map_err(|e| setup_err(e.to_string()))?;
     let mut action = vec![0.0f32; env.action_space().dim()];
+    let mut day_started = started;
     for k in 0..steps {
         base.base_action(&rdrl::BaseInput::from_env(&env, &obs), &mut action)
             .map_err(|e| setup_err(e.to_string()))?;
@@ -541,7 +537,13 @@ fn droop_rows(setup: &Setup, ctx: &RunContext<'_>) -> Result<(Vec<StepRow>, Rate
         });
         obs = st.obs;
         if (k + 1) % STEPS_PER_DAY == 0 {
-            (ctx.progress)(Steps::Done(STEPS_PER_DAY as u64));
+            let now = Instant::now();
+            (ctx.progress)(Steps::Done {
+                kind: StepKind::Plain,
+                n: STEPS_PER_DAY as u64,
+                seconds: (now - day_started).as_secs_f64(),
+            });
+            day_started = now;
         }
     }
     let rate = steps as f64 / started.elapsed().as_secs_f64().max(1e-9);
@@ -816,13 +818,26 @@ impl StageRun<'_> {
             }
             recorder.resumed_rows = recorder.rows.len();
             recorder.earlier_wall_s = ckpt.meta::<f64>(WALL_META).ok();
-            (self.ctx.progress)(Steps::Earlier(trainer.steps_done()));
+            (self.ctx.progress)(Steps::Earlier(StepCount::first(
+                trainer.steps_done(),
+                Some(cfg.train.learning_starts),
+            )));
         }
         let mut last_checkpoint = Instant::now();
         while !trainer.is_finished() {
+            let step_started = Instant::now();
             let rec = trainer.step().map_err(train_err)?;
+            let seconds = step_started.elapsed().as_secs_f64();
             recorder.record(&rec);
-            (self.ctx.progress)(Steps::Done(1));
+            (self.ctx.progress)(Steps::Done {
+                kind: if rec.update.is_some() {
+                    StepKind::Learning
+                } else {
+                    StepKind::Plain
+                },
+                n: 1,
+                seconds,
+            });
             let day_end = rec.step % STEPS_PER_DAY as u64 == 0;
             if day_end
                 && !trainer.is_finished()

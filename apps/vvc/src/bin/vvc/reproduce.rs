@@ -7,7 +7,7 @@ use std::time::Instant;
 use anyhow::{bail, Result};
 use vvc::device::load_devices;
 use vvc::experiment::{
-    execute, parse_shard, shard, units, write_report, GridSpec, Preset, RunContext,
+    execute, parse_shard, shard, units, write_report, GridSpec, Preset, RunContext, StepCount,
 };
 
 use crate::progress::Progress;
@@ -114,7 +114,7 @@ pub fn run_cmd(args: &Args) -> Result<()> {
         );
         return Ok(());
     }
-    let total: u64 = todo.iter().map(|u| u.steps()).sum();
+    let total: StepCount = todo.iter().map(|u| u.steps()).sum();
     // A boost's first stage is a run of its own.
     let runs: usize = todo
         .iter()

@@ -102,8 +102,7 @@ pub fn run_cmd(args: &Args) -> Result<()> {
     }
     cfg.validate().map_err(anyhow::Error::msg)?;
     check_checkpoint_every(args.checkpoint_every)?;
-    let total = cfg.env.days as u64 * 96 * if cfg.first_stage().is_some() { 2 } else { 1 };
-    let bar = Progress::new(total, &cfg.name());
+    let bar = Progress::new(cfg.steps(), &cfg.name());
     let summary = run(
         &cfg,
         &RunContext {
