@@ -620,3 +620,54 @@ impl TrainWorkspace {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{rngs::StdRng, Rng, SeedableRng};
+
+    /// The public two-thread workspaces split every matmul of width ≥ 64 by output
+    /// columns; each output is the same dot product, so inference, the traced forward,
+    /// the parameter gradients and the input gradient are the bits of one thread.
+    #[test]
+    fn two_thread_workspaces_give_the_bits_of_one() {
+        let shape = MlpShape {
+            input: 37,
+            hidden: vec![160, 96],
+            output: 3,
+            nets: 2,
+        };
+        let mut rng = StdRng::seed_from_u64(11);
+        let w = MlpWeights::init(shape, None, &mut rng).unwrap();
+        let batch = 9;
+        let x: Vec<f32> = (0..batch * 37).map(|_| rng.gen_range(-1.0..1.0)).collect();
+        let dy: Vec<f32> = (0..batch * 2 * 3)
+            .map(|_| rng.gen_range(-1.0..1.0))
+            .collect();
+        let run = |threads: usize| {
+            let y = w
+                .forward(&x, batch, &mut Workspace::with_threads(threads))
+                .unwrap()
+                .to_vec();
+            let mut tr = TrainWorkspace::with_threads(threads);
+            let yt = w.forward_traced(&x, batch, &mut tr).unwrap().to_vec();
+            let mut grads = vec![0.0f32; w.params().len()];
+            let mut dx = vec![0.0f32; batch * 30];
+            w.backward_traced(&x, &mut tr, &dy, Some(&mut grads), Some((5..35, &mut dx)))
+                .unwrap();
+            (y, yt, grads, dx)
+        };
+        let (one, two) = (run(1), run(2));
+        assert_eq!(one.0, one.1, "inference and the traced forward agree");
+        assert!(one.2.iter().any(|&g| g != 0.0) && one.3.iter().any(|&g| g != 0.0));
+        let bits = |v: &[f32]| v.iter().map(|a| a.to_bits()).collect::<Vec<_>>();
+        for (a, b, what) in [
+            (&one.0, &two.0, "inference"),
+            (&one.1, &two.1, "traced forward"),
+            (&one.2, &two.2, "parameter gradients"),
+            (&one.3, &two.3, "input gradient"),
+        ] {
+            assert_eq!(bits(a), bits(b), "{what}");
+        }
+    }
+}
