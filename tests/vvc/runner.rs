@@ -370,6 +370,19 @@ fn the_committed_results_regenerate_the_books_tables() {
         regenerated, committed,
         "results/paper/tables.md is stale: run `vvc report results/paper` and commit it"
     );
+    // The headline table, and the README's copy of it.
+    let headline = std::fs::read_to_string(&files.headline).unwrap();
+    assert_eq!(
+        headline,
+        std::fs::read_to_string(results.join("headline.md")).unwrap(),
+        "results/paper/headline.md is stale: run `vvc report results/paper` and commit it"
+    );
+    assert!(headline.lines().count() >= 2 + 3, "{headline}");
+    let readme = std::fs::read_to_string(root.join("README.md")).unwrap();
+    assert!(
+        readme.contains(&headline),
+        "README.md's headline table differs from results/paper/headline.md: copy it over"
+    );
     // So do the committed figures (the book shows them through `book/src/figures/grid`).
     let names = |dir: &std::path::Path| -> Vec<String> {
         let mut v: Vec<String> = std::fs::read_dir(dir)

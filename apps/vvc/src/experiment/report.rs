@@ -216,6 +216,8 @@ pub struct ReportFiles {
     pub markdown: PathBuf,
     /// `tables.md`: the tables alone, which depend only on the runs' files.
     pub tables: PathBuf,
+    /// `headline.md`: one row per feeder of the final reward errors (the README's table).
+    pub headline: PathBuf,
     /// The SVG figures.
     pub figures: Vec<PathBuf>,
 }
@@ -247,10 +249,15 @@ pub fn write_report(dir: &Path) -> Result<ReportFiles, ReportError> {
     );
     let mut figures = Vec::new();
     let mut tables = String::from(TABLES_PREAMBLE);
+    let mut headline = String::from(HEADLINE_HEADER);
+    // Feeders by size (the number in the name: case33bw, case69, case118zh), then name.
+    let mut groups: Vec<_> = groups.into_iter().collect();
+    groups.sort_by_cached_key(|((case, days), _)| (feeder_size(case), case.clone(), *days));
     for ((case, n_days), methods) in &groups {
         let mut results: Vec<MethodResult> =
             methods.values().map(|runs| merge_seeds(runs)).collect();
         results.sort_by(|a, b| rank(&a.method).total_cmp(&rank(&b.method)));
+        headline.push_str(&headline_row(case, *n_days, &results));
         let find = |m: &Method| results.iter().find(|r| &r.method == m);
         let mbo = find(&Method::Mbo);
         let error = |r: &MethodResult| {
@@ -469,11 +476,93 @@ pub fn write_report(dir: &Path) -> Result<ReportFiles, ReportError> {
     write_atomic(&markdown, md.as_bytes())?;
     let tables_path = dir.join("tables.md");
     write_atomic(&tables_path, tables.as_bytes())?;
+    let headline_path = dir.join("headline.md");
+    write_atomic(&headline_path, headline.as_bytes())?;
     Ok(ReportFiles {
         markdown,
         tables: tables_path,
+        headline: headline_path,
         figures,
     })
+}
+
+/// The first number in a case name (`case118zh` → 118), for ordering feeders by size;
+/// names without one come last.
+fn feeder_size(case: &str) -> u64 {
+    let digits: String = case
+        .chars()
+        .skip_while(|c| !c.is_ascii_digit())
+        .take_while(char::is_ascii_digit)
+        .collect();
+    digits.parse().unwrap_or(u64::MAX)
+}
+
+/// The head of `headline.md`: one row per feeder (and run length).
+const HEADLINE_HEADER: &str = "| feeder | MBO daily loss (authors' code) | AMBO | droop | DRL | RDRL λ = 0.5 | BRDRL λ = 0.5, 0.2 | RDRL on the droop | BRDRL on the droop |\n|---|---|---|---|---|---|---|---|---|\n";
+
+/// One row of `headline.md`: the final reward error (MBO − method per day, mean ± std
+/// over the seeds that ran, paired with MBO's) of each method of the paper's table and
+/// the droop's, the residuals' reduction of DRL's error beside the paper's, and the MBO
+/// daily loss beside the authors' code's. `–` where a method has not run.
+fn headline_row(case: &str, n_days: usize, results: &[MethodResult]) -> String {
+    let find = |m: &Method| results.iter().find(|r| &r.method == m);
+    let Some(mbo) = find(&Method::Mbo) else {
+        return String::new();
+    };
+    let seeds = |r: &MethodResult| match r.per_seed.as_slice() {
+        [one] => format!("seed {}", one.seed),
+        all => format!("{} seeds", all.len()),
+    };
+    let error = |m: &Method| -> Option<(&MethodResult, String)> {
+        let r = find(m)?;
+        let e = r.error_vs(mbo)?;
+        Some((r, format!("{} ({})", e.show(4), seeds(r))))
+    };
+    let cell = |m: Method| error(&m).map_or("–".to_string(), |(_, text)| text);
+    let drl = find(&Method::Drl);
+    let residual = |m: Method| -> String {
+        let Some((r, text)) = error(&m) else {
+            return "–".into();
+        };
+        let Some((red, n)) = drl.and_then(|d| r.reduction_vs(d, mbo)) else {
+            return text;
+        };
+        let paired = if n < r.seeds.max(drl.map_or(0, |d| d.seeds)) {
+            format!(", {n} paired")
+        } else {
+            String::new()
+        };
+        let paper = paper_reduction(case, &m)
+            .filter(|_| n_days == PAPER_DAYS)
+            .map_or(String::new(), |p| format!(" (paper {:.0} %)", 100.0 * p));
+        format!("{text}: **{:.0} %**{paired}{paper}", 100.0 * red)
+    };
+    let losses: Vec<f64> = mbo
+        .per_seed
+        .iter()
+        .filter_map(|s| s.daily_loss_mw)
+        .collect();
+    let loss = if losses.is_empty() {
+        "–".to_string()
+    } else {
+        let authors = authors_mbo_daily_loss(case).map_or(String::new(), |a| format!(" ({a})"));
+        format!("{} MW{authors}", Stat::of(losses.into_iter()).show(4))
+    };
+    let feeder = if n_days == PAPER_DAYS {
+        case.to_string()
+    } else {
+        format!("{case}, {n_days} days")
+    };
+    format!(
+        "| {feeder} | {loss} | {} | {} | {} | {} | {} | {} | {} |\n",
+        cell(Method::Ambo),
+        cell(Method::Droop),
+        cell(Method::Drl),
+        residual(rdrl(0.5, BaseKind::Ambo)),
+        residual(brdrl(0.5, 0.2, BaseKind::Ambo)),
+        residual(rdrl(0.5, BaseKind::Droop)),
+        residual(brdrl(0.5, 0.2, BaseKind::Droop)),
+    )
 }
 
 /// What `tables.md` says first (it holds only what follows from the runs' files, so it is
@@ -934,6 +1023,31 @@ mod tests {
         assert!(
             f.contains("(seeds 0, 1): brdrl-l0.5-0.2 0.1000 < rdrl-l0.5 0.1500 < drl 0.3000 — holds on the means; seed by seed it holds on 1 of 2 (seed 0)."),
             "{f}"
+        );
+    }
+
+    #[test]
+    fn the_headline_row_pairs_seeds_and_says_how_many_ran() {
+        let mbo = result(Method::Mbo, &[(0, -4.0), (1, -4.2)], -4.0);
+        // DRL errors 0.4 and 0.2 (0.3 ± 0.1414); RDRL 0.1 on seed 0 only.
+        let drl = result(Method::Drl, &[(0, -4.4), (1, -4.4)], -20.0);
+        let rdrl = result(RDRL, &[(0, -4.1)], -4.5);
+        let row = headline_row("case33bw", PAPER_DAYS, &[mbo, drl, rdrl]);
+        assert_eq!(
+            row,
+            "| case33bw | – | – | – | 0.3000 ± 0.1414 (2 seeds) | \
+             0.1000 (seed 0): **75 %**, 1 paired (paper 44 %) | – | – | – |\n"
+        );
+        // Without MBO there is no error to show: no row.
+        let drl = result(Method::Drl, &[(0, -4.4)], -20.0);
+        assert_eq!(headline_row("case33bw", PAPER_DAYS, &[drl]), "");
+        assert_eq!(
+            (
+                feeder_size("case33bw"),
+                feeder_size("case118zh"),
+                feeder_size("x")
+            ),
+            (33, 118, u64::MAX)
         );
     }
 
