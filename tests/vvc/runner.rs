@@ -95,6 +95,24 @@ fn every_method_runs_and_rdrl_starts_at_its_base() {
         }
         days.push(read::<DayRow>(d.join("days.csv")));
     }
+    // A finished boost run again: its steps and its first stage's are told as earlier
+    // work (192 + 192 steps, learning after step 96 of each).
+    let told = std::sync::Mutex::new(Vec::new());
+    let boost = small(methods[5]);
+    run(
+        &boost,
+        &RunContext {
+            progress: &|s| told.lock().unwrap().push(s),
+            ..ctx
+        },
+    )
+    .unwrap();
+    let both = StepCount {
+        plain: 2 * 96,
+        learning: 2 * 96,
+    };
+    assert_eq!(boost.steps(), both);
+    assert_eq!(*told.lock().unwrap(), [Steps::Earlier(both)]);
     assert!(
         dir.join("case33bw-rdrl-l0.5-s7-d2/stage.safetensors")
             .is_file(),
@@ -178,8 +196,8 @@ fn same_seed_same_results_and_resume_after_interruption() {
     let run_dir = dir.join(cfg.name());
     let first = run(&cfg, &ctx).unwrap();
     let steps = std::fs::read(run_dir.join("steps.csv")).unwrap();
-    // Every step was done here, each told once, with its kind: the first stage's and this
-    // stage's learning steps are those after `learning_starts`.
+    // Every step was done here, each told once, with its kind: learning after
+    // `learning_starts`.
     let mut done = StepCount::default();
     for s in told.lock().unwrap().drain(..) {
         match s {

@@ -101,7 +101,7 @@ impl Threads {
     }
 
     /// Whether there are two threads.
-    fn two(&self) -> bool {
+    pub(crate) fn two(&self) -> bool {
         self.0.is_some()
     }
 }

@@ -657,6 +657,10 @@ mod tests {
                 .unwrap();
             (y, yt, grads, dx)
         };
+        assert!(
+            Workspace::with_threads(2).par.two(),
+            "no second thread to test"
+        );
         let (one, two) = (run(1), run(2));
         assert_eq!(one.0, one.1, "inference and the traced forward agree");
         assert!(one.2.iter().any(|&g| g != 0.0) && one.3.iter().any(|&g| g != 0.0));

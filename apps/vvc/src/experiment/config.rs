@@ -315,13 +315,18 @@ impl RunConfig {
         self.method == Method::Droop || self.method.base() == Some(BaseKind::Droop)
     }
 
-    /// This run's own environment steps by kind (`env.days` of 96 steps; a learning
-    /// method's learner updates after step `train.learning_starts`), not counting a first stage.
+    /// The step after which the learner updates (`train.learning_starts`; steps count from
+    /// 1), or `None` for a run that never updates (a method without a learner, or
+    /// `updates_per_step = 0`).
+    pub fn updates_after(&self) -> Option<u64> {
+        (self.method.learns() && self.train.updates_per_step > 0)
+            .then_some(self.train.learning_starts)
+    }
+
+    /// This run's own environment steps by kind (`env.days` of 96 steps, learning after
+    /// [`Self::updates_after`]), not counting a first stage.
     pub fn own_steps(&self) -> StepCount {
-        StepCount::first(
-            (self.env.days * STEPS_PER_DAY) as u64,
-            self.method.learns().then_some(self.train.learning_starts),
-        )
+        StepCount::first((self.env.days * STEPS_PER_DAY) as u64, self.updates_after())
     }
 
     /// The environment steps running this configuration executes: its own and, for a

@@ -18,13 +18,15 @@ pub enum Steps {
 }
 
 /// What an environment step costs, for a progress display's ETA: the two kinds differ
-/// by a factor of about a hundred, so one rate for both would mislead.
+/// by a factor of ten to a thousand, so one rate for both would mislead.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum StepKind {
-    /// A step that runs the learner's updates (tens of milliseconds at the paper's sizes).
+    /// A step that runs the learner's updates: 0.05–0.15 s at the paper's sizes on the
+    /// project machine (4 SAC updates, 7–20 learning steps/s).
     Learning,
-    /// Any other step: a model-based action, the droop, a step before learning starts
-    /// (under a millisecond once the base's actions are cached).
+    /// Any other step: a model-based action (its OPF solve and AC evaluation, 10–130
+    /// steps/s, or a cache read), the droop or a step before learning starts (400–3600
+    /// steps/s).
     Plain,
 }
 

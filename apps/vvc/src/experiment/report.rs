@@ -216,7 +216,8 @@ pub struct ReportFiles {
     pub markdown: PathBuf,
     /// `tables.md`: the tables alone, which depend only on the runs' files.
     pub tables: PathBuf,
-    /// `headline.md`: one row per feeder of the final reward errors (the README's table).
+    /// `headline.md`: one row per feeder (and run length) of the final reward errors (the
+    /// README's table).
     pub headline: PathBuf,
     /// The SVG figures.
     pub figures: Vec<PathBuf>,
@@ -486,10 +487,14 @@ pub fn write_report(dir: &Path) -> Result<ReportFiles, ReportError> {
     })
 }
 
-/// The first number in a case name (`case118zh` → 118), for ordering feeders by size;
-/// names without one come last.
+/// The first number in a case's file stem (`case118zh`, `data/v2/case118zh.m` → 118), for
+/// ordering feeders by size; names without one come last.
 fn feeder_size(case: &str) -> u64 {
-    let digits: String = case
+    let stem = Path::new(case)
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or(case);
+    let digits: String = stem
         .chars()
         .skip_while(|c| !c.is_ascii_digit())
         .take_while(char::is_ascii_digit)
@@ -500,7 +505,7 @@ fn feeder_size(case: &str) -> u64 {
 /// The head of `headline.md`: one row per feeder (and run length).
 const HEADLINE_HEADER: &str = "| feeder | MBO daily loss (authors' code) | AMBO | droop | DRL | RDRL λ = 0.5 | BRDRL λ = 0.5, 0.2 | RDRL on the droop | BRDRL on the droop |\n|---|---|---|---|---|---|---|---|---|\n";
 
-/// One row of `headline.md`: the final reward error (MBO − method per day, mean ± std
+/// One row of `headline.md` (per feeder and run length, where MBO ran): the final reward error (MBO − method per day, mean ± std
 /// over the seeds that ran, paired with MBO's) of each method of the paper's table and
 /// the droop's, the residuals' reduction of DRL's error beside the paper's, and the MBO
 /// daily loss beside the authors' code's. `–` where a method has not run.
@@ -509,8 +514,9 @@ fn headline_row(case: &str, n_days: usize, results: &[MethodResult]) -> String {
     let Some(mbo) = find(&Method::Mbo) else {
         return String::new();
     };
-    let seeds = |r: &MethodResult| match r.per_seed.as_slice() {
-        [one] => format!("seed {}", one.seed),
+    // The seeds an error is over: those the method and MBO both ran.
+    let seeds = |r: &MethodResult| match common_seeds(mbo, &[r]).as_slice() {
+        [one] => format!("seed {one}"),
         all => format!("{} seeds", all.len()),
     };
     let error = |m: &Method| -> Option<(&MethodResult, String)> {

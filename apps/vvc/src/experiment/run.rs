@@ -221,7 +221,8 @@ pub fn run(cfg: &RunConfig, ctx: &RunContext<'_>) -> Result<RunSummary, RunError
     let dir = ctx.out_dir.join(&name);
     let _lock = FileLock::acquire(&ctx.out_dir.join(".locks").join(format!("{name}.lock")))?;
     if let Some(done) = finished(&dir, &setup.provenance)? {
-        (ctx.progress)(Steps::Earlier(setup.resolved.own_steps()));
+        // A finished boost skips its first stage: its steps are done too.
+        (ctx.progress)(Steps::Earlier(setup.resolved.steps()));
         return Ok(done);
     }
     // A first stage is a run of its own, resumable and reusable by other boosts.
@@ -820,7 +821,7 @@ impl StageRun<'_> {
             recorder.earlier_wall_s = ckpt.meta::<f64>(WALL_META).ok();
             (self.ctx.progress)(Steps::Earlier(StepCount::first(
                 trainer.steps_done(),
-                Some(cfg.train.learning_starts),
+                cfg.updates_after(),
             )));
         }
         let mut last_checkpoint = Instant::now();

@@ -127,7 +127,7 @@ pub fn run_cmd(args: &Args) -> Result<()> {
         args.jobs,
         args.out.display()
     );
-    let bar = Progress::new(total, "reproduce");
+    let bar = Progress::new(total, args.jobs, "reproduce");
     let started = Instant::now();
     let (summaries, errors) = execute(
         &todo,

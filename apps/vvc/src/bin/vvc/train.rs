@@ -102,7 +102,7 @@ pub fn run_cmd(args: &Args) -> Result<()> {
     }
     cfg.validate().map_err(anyhow::Error::msg)?;
     check_checkpoint_every(args.checkpoint_every)?;
-    let bar = Progress::new(cfg.steps(), &cfg.name());
+    let bar = Progress::new(cfg.steps(), 1, &cfg.name());
     let summary = run(
         &cfg,
         &RunContext {
