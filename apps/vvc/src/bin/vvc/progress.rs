@@ -125,7 +125,7 @@ impl Tally {
         }
         let jobs = self.busy_jobs(wall).ok_or("no step measured yet")?;
         let learning = match (left(StepKind::Learning), self.cost(StepKind::Learning)) {
-            (n, _) if n == 0.0 => 0.0,
+            (0.0, _) => 0.0,
             (n, Some(c)) => n * c,
             (_, None) => return Err("no learning step measured yet"),
         };
