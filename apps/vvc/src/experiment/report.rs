@@ -127,6 +127,16 @@ impl MethodResult {
             .sum::<Option<f64>>()?;
         (!seeds.is_empty()).then(|| sum / seeds.len() as f64)
     }
+    /// [`Self::reduction_vs`] with the number of paired seeds only when it is fewer than
+    /// either method ran (so that a table can say the reduction is over a subset).
+    fn reduction_paired(
+        &self,
+        other: &MethodResult,
+        mbo: &MethodResult,
+    ) -> Option<(f64, Option<usize>)> {
+        let (red, n) = self.reduction_vs(other, mbo)?;
+        Some((red, (n < self.seeds.max(other.seeds)).then_some(n)))
+    }
     /// `1 − e_self / e_other`, `e` the mean `MBO − method` final reward over the seeds this
     /// method, `other` and MBO all have, with the number of those seeds; `None` without a
     /// common seed or when `other`'s error is zero.
@@ -530,14 +540,10 @@ fn headline_row(case: &str, n_days: usize, results: &[MethodResult]) -> String {
         let Some((r, text)) = error(&m) else {
             return "–".into();
         };
-        let Some((red, n)) = drl.and_then(|d| r.reduction_vs(d, mbo)) else {
+        let Some((red, n)) = drl.and_then(|d| r.reduction_paired(d, mbo)) else {
             return text;
         };
-        let paired = if n < r.seeds.max(drl.map_or(0, |d| d.seeds)) {
-            format!(", {n} paired")
-        } else {
-            String::new()
-        };
+        let paired = n.map_or(String::new(), |n| format!(", {n} paired"));
         let paper = paper_reduction(case, &m)
             .filter(|_| n_days == PAPER_DAYS)
             .map_or(String::new(), |p| format!(" (paper {:.0} %)", 100.0 * p));
@@ -594,15 +600,12 @@ fn case_tables(case: &str, n_days: usize, results: &[MethodResult]) -> String {
     for r in results {
         let err = error(r);
         let reduction = match (drl, mbo) {
-            (Some(d), Some(m)) if r.method.learns() && r.method != Method::Drl => {
-                r.reduction_vs(d, m).map_or("–".into(), |(red, n)| {
-                    if n < r.seeds.max(d.seeds) {
-                        format!("{:.0}% ({n} paired)", 100.0 * red)
-                    } else {
-                        format!("{:.0}%", 100.0 * red)
-                    }
-                })
-            }
+            (Some(d), Some(m)) if r.method.learns() && r.method != Method::Drl => r
+                .reduction_paired(d, m)
+                .map_or("–".into(), |(red, n)| match n {
+                    Some(n) => format!("{:.0}% ({n} paired)", 100.0 * red),
+                    None => format!("{:.0}%", 100.0 * red),
+                }),
             _ => "–".into(),
         };
         let paper = if n_days == PAPER_DAYS {
