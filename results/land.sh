@@ -3,6 +3,7 @@
 # days.csv and SVG curves from a `vvc reproduce --out DIR` folder into results/paper
 # (never checkpoints, caches or steps.csv), regenerates tables.md, headline.md and
 # figures/ with `vvc report`, and copies headline.md into the README between its markers.
+# With nothing new to land it still regenerates them (after a change to `vvc report`).
 # Usage: results/land.sh DIR   (then review `git diff` and commit)
 set -euo pipefail
 src=${1:?usage: results/land.sh DIR (a vvc reproduce --out folder)}
@@ -21,7 +22,7 @@ for d in "$src"/*/; do
   echo "landed $n"
   landed=$((landed + 1))
 done
-[ "$landed" -gt 0 ] || { echo "nothing new in $src"; exit 0; }
+[ "$landed" -gt 0 ] || echo "nothing new in $src; regenerating the report of what is landed"
 "$vvc" report "$dst" > /dev/null
 # README: replace the lines between the two markers with headline.md.
 readme=$root/README.md

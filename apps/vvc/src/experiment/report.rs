@@ -88,6 +88,83 @@ struct SeedResult {
     day0: f64,
     /// The daily sum of the MW loss over 96 steps, mean of days 250–299, when the run has them.
     daily_loss_mw: Option<f64>,
+    /// What the run cost.
+    wall: Wall,
+}
+
+/// Wall time of a run over all its processes, seconds.
+#[derive(Debug, Clone, Copy)]
+struct Wall {
+    seconds: f64,
+    /// The run was resumed from a checkpoint that did not record its processes' time, so
+    /// `seconds` extrapolates the last process's rate to all steps
+    /// (`wall_s · steps / (steps − resumed_at_step)`).
+    estimated: bool,
+}
+
+impl Wall {
+    fn of(s: &RunSummary) -> Wall {
+        match (s.total_wall_s, s.resumed_at_step) {
+            (Some(t), _) => Wall {
+                seconds: t,
+                estimated: false,
+            },
+            (None, None) => Wall {
+                seconds: s.wall_s,
+                estimated: false,
+            },
+            (None, Some(at)) => Wall {
+                seconds: s.wall_s * s.steps as f64 / s.steps.saturating_sub(at).max(1) as f64,
+                estimated: true,
+            },
+        }
+    }
+}
+
+/// The summed wall time of a set of runs.
+#[derive(Debug, Default, Clone, Copy)]
+struct Cost {
+    runs: usize,
+    seconds: f64,
+    estimated: usize,
+}
+
+impl Cost {
+    fn add(&mut self, w: Wall) {
+        self.runs += 1;
+        self.seconds += w.seconds;
+        self.estimated += usize::from(w.estimated);
+    }
+    fn merge(&mut self, other: &Cost) {
+        self.runs += other.runs;
+        self.seconds += other.seconds;
+        self.estimated += other.estimated;
+    }
+    fn of<'a>(walls: impl Iterator<Item = &'a Wall>) -> Cost {
+        let mut c = Cost::default();
+        walls.for_each(|w| c.add(*w));
+        c
+    }
+    /// `12.3 h (17 runs)`.
+    fn show(&self) -> String {
+        format!(
+            "{:.1} h ({} run{})",
+            self.seconds / 3600.0,
+            self.runs,
+            if self.runs == 1 { "" } else { "s" }
+        )
+    }
+    /// What a cost line adds when some of its runs' time is extrapolated.
+    fn footnote(&self) -> String {
+        match self.estimated {
+            0 => String::new(),
+            n => format!(
+                " The time of {n} run{} resumed from a checkpoint that did not record its processes' time \
+                 is extrapolated at its last process's rate.",
+                if n == 1 { "" } else { "s" }
+            ),
+        }
+    }
 }
 
 impl MethodResult {
@@ -261,6 +338,7 @@ pub fn write_report(dir: &Path) -> Result<ReportFiles, ReportError> {
     let mut figures = Vec::new();
     let mut tables = String::from(TABLES_PREAMBLE);
     let mut headline = String::from(HEADLINE_HEADER);
+    let mut costs: Vec<(String, Cost)> = Vec::new();
     // Feeders by size (the number in the name: case33bw, case69, case118zh), then name.
     let mut groups: Vec<_> = groups.into_iter().collect();
     groups.sort_by_cached_key(|((case, days), _)| (feeder_size(case), case.clone(), *days));
@@ -269,6 +347,8 @@ pub fn write_report(dir: &Path) -> Result<ReportFiles, ReportError> {
             methods.values().map(|runs| merge_seeds(runs)).collect();
         results.sort_by(|a, b| rank(&a.method).total_cmp(&rank(&b.method)));
         headline.push_str(&headline_row(case, *n_days, &results));
+        let cost = Cost::of(results.iter().flat_map(|r| r.per_seed.iter().map(|s| &s.wall)));
+        costs.push((feeder_label(case, *n_days), cost));
         let find = |m: &Method| results.iter().find(|r| &r.method == m);
         let mbo = find(&Method::Mbo);
         let error = |r: &MethodResult| {
@@ -483,6 +563,7 @@ pub fn write_report(dir: &Path) -> Result<ReportFiles, ReportError> {
             )?;
         }
     }
+    headline.push_str(&cost_line(&costs));
     let markdown = dir.join("report.md");
     write_atomic(&markdown, md.as_bytes())?;
     let tables_path = dir.join("tables.md");
@@ -560,13 +641,9 @@ fn headline_row(case: &str, n_days: usize, results: &[MethodResult]) -> String {
         let authors = authors_mbo_daily_loss(case).map_or(String::new(), |a| format!(" ({a})"));
         format!("{} MW{authors}", Stat::of(losses.into_iter()).show(4))
     };
-    let feeder = if n_days == PAPER_DAYS {
-        case.to_string()
-    } else {
-        format!("{case}, {n_days} days")
-    };
     format!(
-        "| {feeder} | {loss} | {} | {} | {} | {} | {} | {} | {} |\n",
+        "| {} | {loss} | {} | {} | {} | {} | {} | {} | {} |\n",
+        feeder_label(case, n_days),
         cell(Method::Ambo),
         cell(Method::Droop),
         cell(Method::Drl),
@@ -574,6 +651,33 @@ fn headline_row(case: &str, n_days: usize, results: &[MethodResult]) -> String {
         residual(brdrl(0.5, 0.2, BaseKind::Ambo)),
         residual(rdrl(0.5, BaseKind::Droop)),
         residual(brdrl(0.5, 0.2, BaseKind::Droop)),
+    )
+}
+
+/// A feeder's name in the headline: the case, with the run length unless it is the paper's.
+fn feeder_label(case: &str, n_days: usize) -> String {
+    if n_days == PAPER_DAYS {
+        case.to_string()
+    } else {
+        format!("{case}, {n_days} days")
+    }
+}
+
+/// The headline's last line: what the runs cost, per feeder and in all.
+fn cost_line(costs: &[(String, Cost)]) -> String {
+    let mut all = Cost::default();
+    let parts: Vec<String> = costs
+        .iter()
+        .map(|(feeder, c)| {
+            all.merge(c);
+            format!("{feeder} {}", c.show())
+        })
+        .collect();
+    format!(
+        "\nWall time of these runs, summed over the runs and each run's processes: {}; in all {}.{}\n",
+        parts.join(", "),
+        all.show(),
+        all.footnote()
     )
 }
 
@@ -629,6 +733,28 @@ fn case_tables(case: &str, n_days: usize, results: &[MethodResult]) -> String {
                 .map_or("–".into(), |v| format!("{v:.1}"))
         );
     }
+    t.push_str(&seed_errors(results));
+    let learning = Cost::of(
+        results
+            .iter()
+            .filter(|r| r.method.learns())
+            .flat_map(|r| r.per_seed.iter().map(|s| &s.wall)),
+    );
+    let rest = Cost::of(
+        results
+            .iter()
+            .filter(|r| !r.method.learns())
+            .flat_map(|r| r.per_seed.iter().map(|s| &s.wall)),
+    );
+    let mut all = learning;
+    all.merge(&rest);
+    let _ = writeln!(
+        t,
+        "\nWall time, summed over the runs and each run's processes: learning {}, the rest {}.{}",
+        learning.show(),
+        rest.show(),
+        all.footnote()
+    );
     if n_days != PAPER_DAYS {
         let _ = writeln!(
             t,
@@ -653,6 +779,38 @@ fn case_tables(case: &str, n_days: usize, results: &[MethodResult]) -> String {
     }
     t.push_str(&case_findings(results));
     t.push('\n');
+    t
+}
+
+/// Each method's final reward error (`MBO − method`, same seed) seed by seed: the spread
+/// behind the means. Empty unless MBO ran more than one seed.
+fn seed_errors(results: &[MethodResult]) -> String {
+    let Some(mbo) = results.iter().find(|r| r.method == Method::Mbo) else {
+        return String::new();
+    };
+    let seeds: Vec<u64> = mbo.per_seed.iter().map(|s| s.seed).collect();
+    if seeds.len() < 2 {
+        return String::new();
+    }
+    let mut t = String::from("\nFinal reward error seed by seed (MBO − method, same seed):\n\n| method |");
+    for s in &seeds {
+        let _ = write!(t, " seed {s} |");
+    }
+    t.push_str("\n|---|");
+    t.push_str(&"---|".repeat(seeds.len()));
+    t.push('\n');
+    for r in results.iter().filter(|r| r.method != Method::Mbo) {
+        let _ = write!(t, "| {} |", r.method.label());
+        for &s in &seeds {
+            match r.error_at(mbo, s) {
+                Some(e) => {
+                    let _ = write!(t, " {e:.4} |");
+                }
+                None => t.push_str(" – |"),
+            }
+        }
+        t.push('\n');
+    }
     t
 }
 
@@ -927,6 +1085,7 @@ fn merge_seeds(runs: &[Finished]) -> MethodResult {
                 ],
                 day0: r.days.first().map_or(f64::NAN, |d| d.test_reward),
                 daily_loss_mw: loss,
+                wall: Wall::of(&r.summary),
             }
         })
         .collect();
@@ -970,6 +1129,10 @@ mod tests {
                     finals: [r, 1.0, 0.0],
                     day0,
                     daily_loss_mw: None,
+                    wall: Wall {
+                        seconds: 3600.0,
+                        estimated: false,
+                    },
                 })
                 .collect(),
             steps_per_s: 1.0,
@@ -1077,4 +1240,57 @@ mod tests {
         );
         assert!(!f.contains("ordering"), "no DRL, no ordering: {f}");
     }
+
+    #[test]
+    fn the_seed_table_and_the_cost_come_from_the_runs() {
+        let mbo = result(Method::Mbo, &[(0, -4.0), (1, -4.2)], -4.0);
+        let drl = result(Method::Drl, &[(0, -4.4), (1, -4.3)], -20.0);
+        let rdrl = result(RDRL, &[(1, -4.25)], -4.5);
+        let t = seed_errors(&[mbo, drl, rdrl]);
+        assert!(
+            t.ends_with(
+                "| method | seed 0 | seed 1 |\n|---|---|---|\n\
+                 | drl | 0.4000 | 0.1000 |\n| rdrl-l0.5 | – | 0.0500 |\n"
+            ),
+            "{t}"
+        );
+        let one = result(Method::Mbo, &[(0, -4.0)], -4.0);
+        assert_eq!(seed_errors(&[one]), "", "one seed: the main table says it all");
+
+        // Wall time: recorded over all processes; one process; or extrapolated from a
+        // resumed process that ran 7200 of 28,800 steps in 1800 s.
+        let summary = |total: &str, resumed: &str| -> RunSummary {
+            serde_json::from_str(&format!(
+                r#"{{"name": "x", "case": "case33bw", "method": {{"kind": "drl"}}, "seed": 0,
+                "days": 300, "steps": 28800, "wall_s": 1800.0, "total_wall_s": {total},
+                "steps_per_s": 4.0, "steps_per_s_before_learning": null,
+                "steps_per_s_learning": null, "first_day_test_reward": -4.0,
+                "final_test_reward": -4.0, "final_test_loss_kw": 40.0,
+                "final_test_violation": 0.0, "final_critic_loss_p": null,
+                "final_critic_loss_v": null, "final_days": 50, "resumed_at_step": {resumed},
+                "provenance": {{"vvc_version": "0.1.0", "format": 2, "network": "n",
+                "devices": "d", "profile": "p", "run_key": "k"}}}}"#
+            ))
+            .unwrap()
+        };
+        let walls = [
+            Wall::of(&summary("5000.0", "21600")),
+            Wall::of(&summary("null", "null")),
+            Wall::of(&summary("null", "21600")),
+        ];
+        let seconds: Vec<(f64, bool)> = walls.iter().map(|w| (w.seconds, w.estimated)).collect();
+        assert_eq!(seconds, [(5000.0, false), (1800.0, false), (7200.0, true)]);
+        let line = cost_line(&[
+            ("case33bw".into(), Cost::of(walls[..2].iter())),
+            ("case69".into(), Cost::of(walls[2..].iter())),
+        ]);
+        assert_eq!(
+            line,
+            "\nWall time of these runs, summed over the runs and each run's processes: \
+             case33bw 1.9 h (2 runs), case69 2.0 h (1 run); in all 3.9 h (3 runs). The time of 1 \
+             run resumed from a checkpoint that did not record its processes' time is \
+             extrapolated at its last process's rate.\n"
+        );
+    }
+
 }
