@@ -5,7 +5,8 @@ use std::path::PathBuf;
 
 use vvc::experiment::run::{DayRow, StepRow};
 use vvc::experiment::{
-    run, write_report, BaseKind, Method, Preset, RunConfig, RunContext, RunError, StepCount, Steps,
+    finished_in, plan, run, run_state, seconds_left, units, write_report, BaseKind, GridSpec,
+    Method, Preset, RunConfig, RunContext, RunError, RunState, StepCount, Steps, Unit,
 };
 
 /// A small, fast configuration: 2 days, learning from step 96, small networks.
@@ -275,7 +276,7 @@ fn same_seed_same_results_and_resume_after_interruption() {
 
 #[test]
 fn shards_partition_the_grid_and_model_based_units_come_first() {
-    use vvc::experiment::{parse_shard, shard, units, GridSpec};
+    use vvc::experiment::{parse_shard, shard};
     let spec = GridSpec {
         cases: vec!["case33bw".into(), "case69".into()],
         seeds: vec![0, 1],
@@ -445,4 +446,143 @@ fn the_committed_results_regenerate_the_books_tables() {
         );
     }
     std::fs::remove_dir_all(copy).unwrap();
+}
+
+/// `plan` says where each run of a grid stands — finished, resumable from its checkpoint
+/// (after an interruption), to do — and prices what is left by the finished runs; a run
+/// resumed from that checkpoint tells the progress display its earlier steps first.
+#[test]
+fn the_plan_says_what_is_left_and_a_resumed_run_counts_its_earlier_steps() {
+    let dir = out_dir("plan");
+    let quiet = RunContext {
+        out_dir: &dir,
+        progress: &|_| {},
+        checkpoint_every_s: 0.0,
+    };
+    let rdrl = |seed| RunConfig {
+        seed,
+        ..small(Method::Rdrl {
+            lambda: 0.5,
+            base: BaseKind::Ambo,
+        })
+    };
+    let (done, cut) = (rdrl(7), rdrl(8));
+    let finished = run(&done, &quiet).unwrap();
+    // Interrupted in its second day: the checkpoint of day 1 (96 steps) stays.
+    let told = std::sync::atomic::AtomicU64::new(0);
+    let interrupting = RunContext {
+        out_dir: &dir,
+        progress: &|s| {
+            if let Steps::Done { n, .. } = s {
+                if told.fetch_add(n, std::sync::atomic::Ordering::Relaxed) + n > 150 {
+                    panic!("interrupted");
+                }
+            }
+        },
+        checkpoint_every_s: 0.0,
+    };
+    let crash = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run(&cut, &interrupting)));
+    assert!(crash.is_err(), "the run was interrupted");
+    let boost = RunConfig {
+        seed: 7,
+        ..small(Method::Brdrl {
+            lambda1: 0.5,
+            lambda2: 0.2,
+            base: BaseKind::Ambo,
+        })
+    };
+    let units: Vec<Unit> = [&done, &cut, &boost]
+        .map(|c| Unit {
+            runs: vec![c.clone()],
+        })
+        .into();
+    let planned = plan(&units, &dir).unwrap();
+    // The boost's first stage is `done`, listed once.
+    let names: Vec<String> = planned.iter().map(|p| p.cfg.name()).collect();
+    assert_eq!(names, [done.name(), cut.name(), boost.name()]);
+    assert!(matches!(planned[0].state, RunState::Finished(_)));
+    assert!(
+        matches!(planned[1].state, RunState::Resumable { steps: 96 }),
+        "{:?}",
+        planned[1].state
+    );
+    assert!(matches!(planned[2].state, RunState::ToDo));
+    // Learning starts after step 96: all 96 learning steps of `cut` are left.
+    assert_eq!(
+        planned[1].steps_left(),
+        StepCount {
+            plain: 0,
+            learning: 96
+        }
+    );
+    // `cut` is priced by its finished sibling (same case and method), the boost (no
+    // sibling) by the case's learning rate.
+    let left = seconds_left(&planned, &finished_in(&dir));
+    let rate = finished.steps_per_s_learning.unwrap();
+    assert_eq!(left[0], Some(0.0));
+    assert_eq!(left[1], Some(finished.all_wall_s().0));
+    assert_eq!(left[2], Some(96.0 / rate));
+
+    // Resumed: the display hears of the 96 earlier steps (as plain, before learning)
+    // before any step done here.
+    let heard = std::sync::Mutex::new(Vec::new());
+    let recording = RunContext {
+        out_dir: &dir,
+        progress: &|s| heard.lock().unwrap().push(s),
+        checkpoint_every_s: 0.0,
+    };
+    let resumed = run(&cut, &recording).unwrap();
+    assert_eq!(resumed.resumed_at_step, Some(96));
+    assert_eq!(
+        heard.lock().unwrap()[0],
+        Steps::Earlier(StepCount {
+            plain: 96,
+            learning: 0
+        })
+    );
+    assert!(matches!(
+        plan(&units, &dir).unwrap()[1].state,
+        RunState::Finished(_)
+    ));
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+/// The committed results are the runs today's code runs: every one of them is found
+/// finished, under the same run key, by the plan of the paper grid (so `vvc reproduce
+/// --preset paper --out results/paper --plan` lists exactly what is left).
+#[test]
+fn the_committed_results_are_the_runs_of_todays_grid() {
+    let results = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("results/paper");
+    let spec = GridSpec {
+        cases: ["case33bw", "case69", "case118zh"].map(String::from).into(),
+        seeds: vec![0, 1, 2],
+        preset: Preset::Paper,
+        days: None,
+        sweep: true,
+        droop: true,
+        profile: None,
+        devices: None,
+    };
+    let mut configs: Vec<RunConfig> = units(&spec).into_iter().flat_map(|u| u.runs).collect();
+    let stages: Vec<RunConfig> = configs.iter().filter_map(|c| c.first_stage()).collect();
+    configs.extend(stages);
+    let mut committed = 0;
+    for entry in std::fs::read_dir(&results).unwrap() {
+        let dir = entry.unwrap().path();
+        if !dir.join("summary.json").is_file() {
+            continue;
+        }
+        let name = dir.file_name().unwrap().to_string_lossy().into_owned();
+        let cfg = configs
+            .iter()
+            .find(|c| c.name() == name)
+            .unwrap_or_else(|| panic!("{name} is not a run of the paper grid"));
+        let state = run_state(cfg, &results).unwrap();
+        assert!(
+            matches!(state, RunState::Finished(_)),
+            "{name}: {state:?} (its run key is not today's)"
+        );
+        committed += 1;
+    }
+    assert!(committed >= 20, "{committed}");
 }

@@ -5,6 +5,7 @@ pub mod cache;
 pub mod config;
 pub mod grid;
 pub mod io;
+pub mod plan;
 pub mod plot;
 pub mod preset;
 pub mod progress;
@@ -14,8 +15,9 @@ pub mod run;
 
 pub use config::{BaseKind, Method, RunConfig};
 pub use grid::{execute, parse_shard, shard, units, GridSpec, Unit};
+pub use plan::{finished_in, plan, seconds_left, Planned};
 pub use preset::Preset;
 pub use progress::{StepCount, StepKind, Steps};
 pub use provenance::Provenance;
 pub use report::{write_report, ReportFiles};
-pub use run::{run, RunContext, RunError, RunSummary, CHECKPOINT_FILE};
+pub use run::{run, run_state, RunContext, RunError, RunState, RunSummary, CHECKPOINT_FILE};

@@ -96,28 +96,14 @@ struct SeedResult {
 #[derive(Debug, Clone, Copy)]
 struct Wall {
     seconds: f64,
-    /// The run was resumed from a checkpoint that did not record its processes' time, so
-    /// `seconds` extrapolates the last process's rate to all steps
-    /// (`wall_s · steps / (steps − resumed_at_step)`).
+    /// Extrapolated ([`RunSummary::all_wall_s`]).
     estimated: bool,
 }
 
 impl Wall {
     fn of(s: &RunSummary) -> Wall {
-        match (s.total_wall_s, s.resumed_at_step) {
-            (Some(t), _) => Wall {
-                seconds: t,
-                estimated: false,
-            },
-            (None, None) => Wall {
-                seconds: s.wall_s,
-                estimated: false,
-            },
-            (None, Some(at)) => Wall {
-                seconds: s.wall_s * s.steps as f64 / s.steps.saturating_sub(at).max(1) as f64,
-                estimated: true,
-            },
-        }
+        let (seconds, estimated) = s.all_wall_s();
+        Wall { seconds, estimated }
     }
 }
 
@@ -347,7 +333,11 @@ pub fn write_report(dir: &Path) -> Result<ReportFiles, ReportError> {
             methods.values().map(|runs| merge_seeds(runs)).collect();
         results.sort_by(|a, b| rank(&a.method).total_cmp(&rank(&b.method)));
         headline.push_str(&headline_row(case, *n_days, &results));
-        let cost = Cost::of(results.iter().flat_map(|r| r.per_seed.iter().map(|s| &s.wall)));
+        let cost = Cost::of(
+            results
+                .iter()
+                .flat_map(|r| r.per_seed.iter().map(|s| &s.wall)),
+        );
         costs.push((feeder_label(case, *n_days), cost));
         let find = |m: &Method| results.iter().find(|r| &r.method == m);
         let mbo = find(&Method::Mbo);
@@ -792,7 +782,8 @@ fn seed_errors(results: &[MethodResult]) -> String {
     if seeds.len() < 2 {
         return String::new();
     }
-    let mut t = String::from("\nFinal reward error seed by seed (MBO − method, same seed):\n\n| method |");
+    let mut t =
+        String::from("\nFinal reward error seed by seed (MBO − method, same seed):\n\n| method |");
     for s in &seeds {
         let _ = write!(t, " seed {s} |");
     }
@@ -1255,7 +1246,11 @@ mod tests {
             "{t}"
         );
         let one = result(Method::Mbo, &[(0, -4.0)], -4.0);
-        assert_eq!(seed_errors(&[one]), "", "one seed: the main table says it all");
+        assert_eq!(
+            seed_errors(&[one]),
+            "",
+            "one seed: the main table says it all"
+        );
 
         // Wall time: recorded over all processes; one process; or extrapolated from a
         // resumed process that ran 7200 of 28,800 steps in 1800 s.
@@ -1292,5 +1287,4 @@ mod tests {
              extrapolated at its last process's rate.\n"
         );
     }
-
 }

@@ -181,6 +181,24 @@ pub struct RunSummary {
     pub provenance: Provenance,
 }
 
+impl RunSummary {
+    /// Wall time of every process that ran the run, seconds, and whether it is
+    /// extrapolated: [`Self::total_wall_s`] when recorded, [`Self::wall_s`] for a run done
+    /// in one go, and for a run resumed from a checkpoint that did not record its
+    /// processes' time the last process's rate over all steps,
+    /// `wall_s · steps / (steps − resumed_at_step)`.
+    pub fn all_wall_s(&self) -> (f64, bool) {
+        match (self.total_wall_s, self.resumed_at_step) {
+            (Some(t), _) => (t, false),
+            (None, None) => (self.wall_s, false),
+            (None, Some(at)) => (
+                self.wall_s * self.steps as f64 / self.steps.saturating_sub(at).max(1) as f64,
+                true,
+            ),
+        }
+    }
+}
+
 /// Where results go, how progress is reported and how often a learning run checkpoints.
 pub struct RunContext<'a> {
     /// The output directory (`runs/`); each run writes `<out>/<name>/`, caches go to
@@ -206,6 +224,53 @@ struct Setup {
 /// The name of the checkpoint file in a run directory.
 pub const CHECKPOINT_FILE: &str = "checkpoint.safetensors";
 
+/// Where a run stands in an output directory: what [`run`] would do with it.
+#[derive(Debug, Clone)]
+pub enum RunState {
+    /// Finished with this run key: [`run`] returns this summary.
+    Finished(Box<RunSummary>),
+    /// A checkpoint of this run key after `steps` environment steps: [`run`] resumes there.
+    Resumable {
+        /// Steps done.
+        steps: u64,
+    },
+    /// A finished run of other inputs or settings under the same name: [`run`] refuses it.
+    Conflict {
+        /// The stored run's key (short form).
+        stored: String,
+    },
+    /// Nothing usable: [`run`] starts it from step 0 (a first stage it needs may be done).
+    ToDo,
+}
+
+/// Where `cfg` stands in `out_dir`, without running, locking or writing anything.
+pub fn run_state(cfg: &RunConfig, out_dir: &Path) -> Result<RunState, RunError> {
+    let setup = prepare(cfg)?;
+    let dir = out_dir.join(cfg.name());
+    match finished(&dir, &setup.provenance) {
+        Ok(Some(summary)) => return Ok(RunState::Finished(Box::new(summary))),
+        Ok(None) => {}
+        Err(RunError::Conflict { stored, .. }) => return Ok(RunState::Conflict { stored }),
+        Err(e) => return Err(e),
+    }
+    let steps = resumable(&dir, &setup.provenance)
+        .and_then(|ckpt| ckpt.meta::<Vec<StepRow>>("run.rows").ok())
+        .map(|rows| rows.len() as u64);
+    Ok(steps.map_or(RunState::ToDo, |steps| RunState::Resumable { steps }))
+}
+
+/// Validates `cfg` and loads what it runs on.
+fn prepare(cfg: &RunConfig) -> Result<Setup, RunError> {
+    cfg.validate().map_err(|message| RunError::Config {
+        run: cfg.name(),
+        message,
+    })?;
+    load_setup(cfg).map_err(|message| RunError::Setup {
+        run: cfg.name(),
+        message,
+    })
+}
+
 /// Runs `cfg` (or returns its stored summary if it already finished).
 pub fn run(cfg: &RunConfig, ctx: &RunContext<'_>) -> Result<RunSummary, RunError> {
     let name = cfg.name();
@@ -213,11 +278,7 @@ pub fn run(cfg: &RunConfig, ctx: &RunContext<'_>) -> Result<RunSummary, RunError
         run: name.clone(),
         message,
     };
-    cfg.validate().map_err(config_err)?;
-    let setup = load_setup(cfg).map_err(|message| RunError::Setup {
-        run: name.clone(),
-        message,
-    })?;
+    let setup = prepare(cfg)?;
     let dir = ctx.out_dir.join(&name);
     let _lock = FileLock::acquire(&ctx.out_dir.join(".locks").join(format!("{name}.lock")))?;
     if let Some(done) = finished(&dir, &setup.provenance)? {

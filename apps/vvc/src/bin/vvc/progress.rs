@@ -221,7 +221,8 @@ impl Progress {
     }
 }
 
-fn hms(seconds: f64) -> String {
+/// `h:mm:ss`.
+pub fn hms(seconds: f64) -> String {
     let s = seconds.max(0.0).round() as u64;
     format!("{}:{:02}:{:02}", s / 3600, s / 60 % 60, s % 60)
 }

@@ -7,10 +7,11 @@ use std::time::Instant;
 use anyhow::{bail, Result};
 use vvc::device::load_devices;
 use vvc::experiment::{
-    execute, parse_shard, shard, units, write_report, GridSpec, Preset, RunContext, StepCount,
+    execute, finished_in, parse_shard, plan, seconds_left, shard, units, write_report, GridSpec,
+    Preset, RunContext, RunState, StepCount, Unit,
 };
 
-use crate::progress::Progress;
+use crate::progress::{hms, Progress};
 
 /// Arguments of `vvc reproduce`.
 #[derive(clap::Args)]
@@ -64,6 +65,10 @@ pub struct Args {
     /// helps when fewer runs than cores are left, e.g. `--jobs 1 --threads 2` [default: 1].
     #[arg(long, default_value_t = 1)]
     threads: usize,
+    /// Run nothing: list every run of the grid with where it stands in `--out` (finished,
+    /// resumable, in conflict, to do) and the wall time left, priced by the finished runs.
+    #[arg(long)]
+    plan: bool,
 }
 
 /// Runs the command.
@@ -114,6 +119,9 @@ pub fn run_cmd(args: &Args) -> Result<()> {
         );
         return Ok(());
     }
+    if args.plan {
+        return print_plan(&todo, args);
+    }
     let total: StepCount = todo.iter().map(|u| u.steps()).sum();
     // A boost's first stage is a run of its own.
     let runs: usize = todo
@@ -158,6 +166,77 @@ pub fn run_cmd(args: &Args) -> Result<()> {
     );
     if !errors.is_empty() {
         bail!("{} of the runs failed", errors.len());
+    }
+    Ok(())
+}
+
+/// `--plan`: one line per run (state, steps left, time left, name), then the totals.
+fn print_plan(todo: &[Unit], args: &Args) -> Result<()> {
+    let planned = plan(todo, &args.out)?;
+    let left = seconds_left(&planned, &finished_in(&args.out));
+    let mut counts = [0usize; 4];
+    let (mut steps, mut seconds, mut unpriced) = (StepCount::default(), 0.0, 0);
+    println!(
+        "{:<10} {:>22} {:>9}  run",
+        "state", "steps left", "time left"
+    );
+    for (p, t) in planned.iter().zip(&left) {
+        let total = p.cfg.own_steps().total();
+        let (i, state, steps_text) = match &p.state {
+            RunState::Finished(_) => (0, "finished".to_string(), "–".to_string()),
+            RunState::Resumable { steps } => (
+                1,
+                "resumable".into(),
+                format!("{} of {total}", total - steps),
+            ),
+            RunState::Conflict { stored } => (2, "conflict".into(), format!("run key {stored}")),
+            RunState::ToDo => (3, "to do".into(), total.to_string()),
+        };
+        counts[i] += 1;
+        if i == 0 || i == 2 {
+            println!("{state:<10} {steps_text:>22} {:>9}  {}", "–", p.cfg.name());
+            continue;
+        }
+        steps = steps + p.steps_left();
+        match t {
+            Some(t) => seconds += t,
+            None => unpriced += 1,
+        }
+        let time = t.map_or("?".to_string(), hms);
+        println!("{state:<10} {steps_text:>22} {time:>9}  {}", p.cfg.name());
+    }
+    println!(
+        "\n{} finished, {} resumable, {} in conflict, {} to do in {}",
+        counts[0],
+        counts[1],
+        counts[2],
+        counts[3],
+        args.out.display()
+    );
+    if counts[1] + counts[3] > 0 {
+        let unpriced = match unpriced {
+            0 => String::new(),
+            n => format!(
+                "; {n} run{} unpriced (no finished run of its case prices it)",
+                if n == 1 { "" } else { "s" }
+            ),
+        };
+        println!(
+            "left: {} learning and {} other steps, ≈ {} of one job at the finished runs' rates \
+             (≥ {} on {} jobs){unpriced}",
+            steps.learning,
+            steps.plain,
+            hms(seconds),
+            hms(seconds / args.jobs as f64),
+            args.jobs
+        );
+    }
+    if counts[2] > 0 {
+        bail!(
+            "{} runs in {} hold results of other inputs or settings",
+            counts[2],
+            args.out.display()
+        );
     }
     Ok(())
 }

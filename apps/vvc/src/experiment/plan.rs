@@ -1,0 +1,130 @@
+//! What is left of a grid in an output directory, and what it will cost: every run that
+//! [`execute`](super::grid::execute) would run, where it stands (finished, resumable from
+//! its checkpoint, in conflict, to do), and the wall time still needed, priced by the
+//! finished runs beside it. Reads, never writes: point it at a grid's `--out` or at the
+//! committed results.
+
+use std::path::Path;
+
+use super::config::RunConfig;
+use super::grid::Unit;
+use super::progress::StepCount;
+use super::run::{run_state, RunError, RunState, RunSummary};
+
+/// A run of a grid and where it stands.
+#[derive(Debug, Clone)]
+pub struct Planned {
+    /// The run.
+    pub cfg: RunConfig,
+    /// Where it stands in the output directory.
+    pub state: RunState,
+}
+
+impl Planned {
+    /// The run's own environment steps still to run, by kind (none when it finished or
+    /// is in conflict).
+    pub fn steps_left(&self) -> StepCount {
+        let all = self.cfg.own_steps();
+        match self.state {
+            RunState::Finished(_) | RunState::Conflict { .. } => StepCount::default(),
+            RunState::ToDo => all,
+            RunState::Resumable { steps } => {
+                let done = StepCount::first(steps, self.cfg.updates_after());
+                StepCount {
+                    plain: all.plain.saturating_sub(done.plain),
+                    learning: all.learning.saturating_sub(done.learning),
+                }
+            }
+        }
+    }
+}
+
+/// Every run that executing `units` runs, in order — a boost's first stage before the
+/// boost, unless the boost has finished (then it is not needed), each run once — with
+/// where it stands in `out_dir`.
+pub fn plan(units: &[Unit], out_dir: &Path) -> Result<Vec<Planned>, RunError> {
+    let mut planned = Vec::new();
+    for cfg in units.iter().flat_map(|u| &u.runs) {
+        push(cfg, out_dir, &mut planned)?;
+    }
+    Ok(planned)
+}
+
+fn push(cfg: &RunConfig, out_dir: &Path, planned: &mut Vec<Planned>) -> Result<(), RunError> {
+    let name = cfg.name();
+    if planned.iter().any(|p| p.cfg.name() == name) {
+        return Ok(());
+    }
+    let state = run_state(cfg, out_dir)?;
+    if !matches!(state, RunState::Finished(_)) {
+        if let Some(first) = cfg.first_stage() {
+            push(&first, out_dir, planned)?;
+        }
+    }
+    planned.push(Planned {
+        cfg: cfg.clone(),
+        state,
+    });
+    Ok(())
+}
+
+/// The summaries of the finished runs in `dir` (`*/summary.json`), to price a plan by; a
+/// folder without a readable summary prices nothing and is skipped.
+pub fn finished_in(dir: &Path) -> Vec<RunSummary> {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Vec::new();
+    };
+    let mut paths: Vec<_> = entries
+        .filter_map(|e| Some(e.ok()?.path().join("summary.json")))
+        .collect();
+    paths.sort();
+    paths
+        .iter()
+        .filter_map(|p| serde_json::from_str(&std::fs::read_to_string(p).ok()?).ok())
+        .collect()
+}
+
+/// Wall seconds of one job that each run of `plan` still needs (0 when it has finished),
+/// priced by the finished runs `by` (e.g. [`finished_in`] the output directory):
+///
+/// 1. finished runs of the same case and method (other seeds): the mean of their wall
+///    times ([`RunSummary::all_wall_s`]) times the share of the run's steps left — of its
+///    learning steps for a learning run (its other steps cost under a thousandth as
+///    much), of all its steps otherwise;
+/// 2. else, for a learning run, its learning steps left at the mean learning rate of the
+///    finished learning runs of its case;
+/// 3. else `None`: nothing finished prices it.
+///
+/// The rates are those of the machine and load the finished runs had.
+pub fn seconds_left(plan: &[Planned], by: &[RunSummary]) -> Vec<Option<f64>> {
+    let mean = |v: Vec<f64>| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
+    plan.iter()
+        .map(|p| {
+            let left = p.steps_left();
+            if left.total() == 0 {
+                return Some(0.0);
+            }
+            let all = p.cfg.own_steps();
+            let same_case = || by.iter().filter(|s| s.case == p.cfg.case);
+            let siblings = mean(
+                same_case()
+                    .filter(|s| s.method == p.cfg.method)
+                    .map(|s| s.all_wall_s().0)
+                    .collect(),
+            );
+            let share = if all.learning > 0 {
+                left.learning as f64 / all.learning as f64
+            } else {
+                left.total() as f64 / all.total().max(1) as f64
+            };
+            if let Some(full) = siblings {
+                return Some(full * share);
+            }
+            if !p.cfg.method.learns() {
+                return None;
+            }
+            let rate = mean(same_case().filter_map(|s| s.steps_per_s_learning).collect())?;
+            Some(left.learning as f64 / rate)
+        })
+        .collect()
+}
