@@ -6,12 +6,17 @@ use std::path::PathBuf;
 use vvc::experiment::run::{DayRow, StepRow};
 use vvc::experiment::{
     finished_in, plan, run, run_state, seconds_left, units, write_report, BaseKind, GridSpec,
-    Method, Preset, RunConfig, RunContext, RunError, RunState, StepCount, Steps, Unit,
+    Method, Planned, Preset, RunConfig, RunContext, RunError, RunState, StepCount, Steps, Unit,
 };
 
 /// A small, fast configuration: 2 days, learning from step 96, small networks.
 fn small(method: Method) -> RunConfig {
-    let mut cfg = Preset::Quick.run_config("case33bw", method, 7, Some(2));
+    small_days(method, 2)
+}
+
+/// [`small`] for `days` days.
+fn small_days(method: Method, days: usize) -> RunConfig {
+    let mut cfg = Preset::Quick.run_config("case33bw", method, 7, Some(days));
     cfg.sac.actor_hidden = vec![32, 32];
     cfg.sac.critic_hidden = vec![32, 32];
     cfg.train.learning_starts = 96;
@@ -520,7 +525,7 @@ fn the_plan_says_what_is_left_and_a_resumed_run_counts_its_earlier_steps() {
     let left = seconds_left(&planned, &finished_in(&dir));
     let rate = finished.steps_per_s_learning.unwrap();
     assert_eq!(left[0], Some(0.0));
-    assert_eq!(left[1], Some(finished.all_wall_s().0));
+    assert_eq!(left[1], Some(finished.wall().seconds));
     assert_eq!(left[2], Some(96.0 / rate));
 
     // Resumed: the display hears of the 96 earlier steps (as plain, before learning)
@@ -544,6 +549,33 @@ fn the_plan_says_what_is_left_and_a_resumed_run_counts_its_earlier_steps() {
         plan(&units, &dir).unwrap()[1].state,
         RunState::Finished(_)
     ));
+    // Other settings under a finished run's name: in conflict, as `run` would refuse it.
+    let mut other = done.clone();
+    other.sac.lr_actor = 1e-3;
+    let conflict = plan(&[Unit { runs: vec![other] }], &dir).unwrap();
+    assert!(
+        matches!(
+            &conflict[..],
+            [Planned {
+                state: RunState::Conflict { .. },
+                ..
+            }]
+        ),
+        "{conflict:?}"
+    );
+    // Only runs of the same case and length price a run: not a 3-day one by 2-day runs.
+    let alike = |days| Unit {
+        runs: vec![small_days(Method::Drl, days)],
+    };
+    let finished = finished_in(&dir);
+    assert_eq!(finished.len(), 2);
+    let priced = |days| seconds_left(&plan(&[alike(days)], &dir).unwrap(), &finished);
+    assert_eq!(priced(3), [None]);
+    assert!(
+        matches!(priced(2)[..], [Some(s)] if s > 0.0),
+        "{:?}",
+        priced(2)
+    );
     std::fs::remove_dir_all(dir).unwrap();
 }
 

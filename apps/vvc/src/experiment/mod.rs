@@ -20,4 +20,4 @@ pub use preset::Preset;
 pub use progress::{StepCount, StepKind, Steps};
 pub use provenance::Provenance;
 pub use report::{write_report, ReportFiles};
-pub use run::{run, run_state, RunContext, RunError, RunState, RunSummary, CHECKPOINT_FILE};
+pub use run::{run, run_state, RunContext, RunError, RunState, RunSummary, Wall, CHECKPOINT_FILE};

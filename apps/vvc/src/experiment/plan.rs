@@ -40,8 +40,10 @@ impl Planned {
 }
 
 /// Every run that executing `units` runs, in order — a boost's first stage before the
-/// boost, unless the boost has finished (then it is not needed), each run once — with
-/// where it stands in `out_dir`.
+/// boost when the boost is resumable or to do (a finished boost does not need it, one in
+/// conflict is refused first), each configuration once — with where it stands in
+/// `out_dir`. Stops at the first run whose state cannot be read (its configuration,
+/// inputs or checkpoint), the error `run` would stop that run with.
 pub fn plan(units: &[Unit], out_dir: &Path) -> Result<Vec<Planned>, RunError> {
     let mut planned = Vec::new();
     for cfg in units.iter().flat_map(|u| &u.runs) {
@@ -51,12 +53,11 @@ pub fn plan(units: &[Unit], out_dir: &Path) -> Result<Vec<Planned>, RunError> {
 }
 
 fn push(cfg: &RunConfig, out_dir: &Path, planned: &mut Vec<Planned>) -> Result<(), RunError> {
-    let name = cfg.name();
-    if planned.iter().any(|p| p.cfg.name() == name) {
+    if planned.iter().any(|p| &p.cfg == cfg) {
         return Ok(());
     }
     let state = run_state(cfg, out_dir)?;
-    if !matches!(state, RunState::Finished(_)) {
+    if matches!(state, RunState::ToDo | RunState::Resumable { .. }) {
         if let Some(first) = cfg.first_stage() {
             push(&first, out_dir, planned)?;
         }
@@ -85,18 +86,19 @@ pub fn finished_in(dir: &Path) -> Vec<RunSummary> {
 }
 
 /// Wall seconds of one job that each run of `plan` still needs (0 when it has finished),
-/// priced by the finished runs `by` (e.g. [`finished_in`] the output directory):
+/// priced by `finished` runs (e.g. [`finished_in`] the output directory) of the same case
+/// and length, i.e. whose name is the run's with their method and seed:
 ///
-/// 1. finished runs of the same case and method (other seeds): the mean of their wall
-///    times ([`RunSummary::all_wall_s`]) times the share of the run's steps left — of its
-///    learning steps for a learning run (its other steps cost under a thousandth as
-///    much), of all its steps otherwise;
-/// 2. else, for a learning run, its learning steps left at the mean learning rate of the
-///    finished learning runs of its case;
+/// 1. those of the same method (other seeds): the mean of their wall times
+///    ([`RunSummary::wall`]) times the share of the run's steps left — of its learning
+///    steps for a learning run (its other steps cost under a thousandth as much), of all
+///    its steps otherwise;
+/// 2. else, for a learning run, its learning steps left at the mean learning rate of
+///    those that learn;
 /// 3. else `None`: nothing finished prices it.
 ///
 /// The rates are those of the machine and load the finished runs had.
-pub fn seconds_left(plan: &[Planned], by: &[RunSummary]) -> Vec<Option<f64>> {
+pub fn seconds_left(plan: &[Planned], finished: &[RunSummary]) -> Vec<Option<f64>> {
     let mean = |v: Vec<f64>| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
     plan.iter()
         .map(|p| {
@@ -105,11 +107,21 @@ pub fn seconds_left(plan: &[Planned], by: &[RunSummary]) -> Vec<Option<f64>> {
                 return Some(0.0);
             }
             let all = p.cfg.own_steps();
-            let same_case = || by.iter().filter(|s| s.case == p.cfg.case);
+            // Same case and days: this run's name with the summary's method and seed.
+            let alike = || {
+                finished.iter().filter(|s| {
+                    let twin = RunConfig {
+                        method: s.method,
+                        seed: s.seed,
+                        ..p.cfg.clone()
+                    };
+                    twin.name() == s.name
+                })
+            };
             let siblings = mean(
-                same_case()
+                alike()
                     .filter(|s| s.method == p.cfg.method)
-                    .map(|s| s.all_wall_s().0)
+                    .map(|s| s.wall().seconds)
                     .collect(),
             );
             let share = if all.learning > 0 {
@@ -123,7 +135,7 @@ pub fn seconds_left(plan: &[Planned], by: &[RunSummary]) -> Vec<Option<f64>> {
             if !p.cfg.method.learns() {
                 return None;
             }
-            let rate = mean(same_case().filter_map(|s| s.steps_per_s_learning).collect())?;
+            let rate = mean(alike().filter_map(|s| s.steps_per_s_learning).collect())?;
             Some(left.learning as f64 / rate)
         })
         .collect()

@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use super::config::{BaseKind, Method};
 use super::io::{write_atomic, IoError};
 use super::plot::{line_chart, Chart, Series};
-use super::run::{DayRow, RunSummary, FINAL_DAYS};
+use super::run::{DayRow, RunSummary, Wall, FINAL_DAYS};
 use crate::profile::STEPS_PER_DAY;
 
 /// Training days of the paper's runs: its reductions are comparable only with runs this
@@ -92,39 +92,24 @@ struct SeedResult {
     wall: Wall,
 }
 
-/// Wall time of a run over all its processes, seconds.
-#[derive(Debug, Clone, Copy)]
-struct Wall {
-    seconds: f64,
-    /// Extrapolated ([`RunSummary::all_wall_s`]).
-    estimated: bool,
-}
-
-impl Wall {
-    fn of(s: &RunSummary) -> Wall {
-        let (seconds, estimated) = s.all_wall_s();
-        Wall { seconds, estimated }
-    }
-}
-
 /// The summed wall time of a set of runs.
 #[derive(Debug, Default, Clone, Copy)]
 struct Cost {
     runs: usize,
     seconds: f64,
-    estimated: usize,
+    extrapolated: usize,
 }
 
 impl Cost {
     fn add(&mut self, w: Wall) {
         self.runs += 1;
         self.seconds += w.seconds;
-        self.estimated += usize::from(w.estimated);
+        self.extrapolated += usize::from(w.extrapolated);
     }
     fn merge(&mut self, other: &Cost) {
         self.runs += other.runs;
         self.seconds += other.seconds;
-        self.estimated += other.estimated;
+        self.extrapolated += other.extrapolated;
     }
     fn of<'a>(walls: impl Iterator<Item = &'a Wall>) -> Cost {
         let mut c = Cost::default();
@@ -142,7 +127,7 @@ impl Cost {
     }
     /// What a cost line adds when some of its runs' time is extrapolated.
     fn footnote(&self) -> String {
-        match self.estimated {
+        match self.extrapolated {
             0 => String::new(),
             n => format!(
                 " The time of {n} run{} resumed from a checkpoint that did not record its processes' time \
@@ -1076,7 +1061,7 @@ fn merge_seeds(runs: &[Finished]) -> MethodResult {
                 ],
                 day0: r.days.first().map_or(f64::NAN, |d| d.test_reward),
                 daily_loss_mw: loss,
-                wall: Wall::of(&r.summary),
+                wall: r.summary.wall(),
             }
         })
         .collect();
@@ -1122,7 +1107,7 @@ mod tests {
                     daily_loss_mw: None,
                     wall: Wall {
                         seconds: 3600.0,
-                        estimated: false,
+                        extrapolated: false,
                     },
                 })
                 .collect(),
@@ -1269,11 +1254,11 @@ mod tests {
             .unwrap()
         };
         let walls = [
-            Wall::of(&summary("5000.0", "21600")),
-            Wall::of(&summary("null", "null")),
-            Wall::of(&summary("null", "21600")),
+            summary("5000.0", "21600").wall(),
+            summary("null", "null").wall(),
+            summary("null", "21600").wall(),
         ];
-        let seconds: Vec<(f64, bool)> = walls.iter().map(|w| (w.seconds, w.estimated)).collect();
+        let seconds: Vec<(f64, bool)> = walls.iter().map(|w| (w.seconds, w.extrapolated)).collect();
         assert_eq!(seconds, [(5000.0, false), (1800.0, false), (7200.0, true)]);
         let line = cost_line(&[
             ("case33bw".into(), Cost::of(walls[..2].iter())),

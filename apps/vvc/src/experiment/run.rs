@@ -181,20 +181,32 @@ pub struct RunSummary {
     pub provenance: Provenance,
 }
 
+/// Wall time of a run over all the processes that ran it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Wall {
+    /// Seconds.
+    pub seconds: f64,
+    /// Extrapolated: the run was resumed from a checkpoint that did not record its
+    /// processes' time, so `seconds` is the last process's rate over all steps.
+    pub extrapolated: bool,
+}
+
 impl RunSummary {
-    /// Wall time of every process that ran the run, seconds, and whether it is
-    /// extrapolated: [`Self::total_wall_s`] when recorded, [`Self::wall_s`] for a run done
-    /// in one go, and for a run resumed from a checkpoint that did not record its
-    /// processes' time the last process's rate over all steps,
-    /// `wall_s · steps / (steps − resumed_at_step)`.
-    pub fn all_wall_s(&self) -> (f64, bool) {
-        match (self.total_wall_s, self.resumed_at_step) {
+    /// The run's wall time over all its processes: [`Self::total_wall_s`] when recorded,
+    /// [`Self::wall_s`] for a run done in one go, and for a run resumed from a checkpoint
+    /// that did not record its processes' time `wall_s · steps / (steps − resumed_at_step)`.
+    pub fn wall(&self) -> Wall {
+        let (seconds, extrapolated) = match (self.total_wall_s, self.resumed_at_step) {
             (Some(t), _) => (t, false),
             (None, None) => (self.wall_s, false),
             (None, Some(at)) => (
                 self.wall_s * self.steps as f64 / self.steps.saturating_sub(at).max(1) as f64,
                 true,
             ),
+        };
+        Wall {
+            seconds,
+            extrapolated,
         }
     }
 }
@@ -253,10 +265,17 @@ pub fn run_state(cfg: &RunConfig, out_dir: &Path) -> Result<RunState, RunError> 
         Err(RunError::Conflict { stored, .. }) => return Ok(RunState::Conflict { stored }),
         Err(e) => return Err(e),
     }
-    let steps = resumable(&dir, &setup.provenance)
-        .and_then(|ckpt| ckpt.meta::<Vec<StepRow>>("run.rows").ok())
-        .map(|rows| rows.len() as u64);
-    Ok(steps.map_or(RunState::ToDo, |steps| RunState::Resumable { steps }))
+    let Some(ckpt) = resumable(&dir, &setup.provenance) else {
+        return Ok(RunState::ToDo);
+    };
+    // A checkpoint of this key without readable records fails `run` too.
+    let rows: Vec<StepRow> = ckpt.meta("run.rows").map_err(|e| RunError::Setup {
+        run: cfg.name(),
+        message: format!("{}: {e}", dir.join(CHECKPOINT_FILE).display()),
+    })?;
+    Ok(RunState::Resumable {
+        steps: rows.len() as u64,
+    })
 }
 
 /// Validates `cfg` and loads what it runs on.

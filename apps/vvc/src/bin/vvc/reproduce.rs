@@ -172,52 +172,71 @@ pub fn run_cmd(args: &Args) -> Result<()> {
 
 /// `--plan`: one line per run (state, steps left, time left, name), then the totals.
 fn print_plan(todo: &[Unit], args: &Args) -> Result<()> {
+    if !args.out.is_dir() {
+        eprintln!(
+            "{} does not exist: nothing has run there yet",
+            args.out.display()
+        );
+    }
     let planned = plan(todo, &args.out)?;
     let left = seconds_left(&planned, &finished_in(&args.out));
-    let mut counts = [0usize; 4];
+    let (mut finished, mut resumable, mut conflicts, mut to_do) = (0, 0, 0, 0);
     let (mut steps, mut seconds, mut unpriced) = (StepCount::default(), 0.0, 0);
     println!(
-        "{:<10} {:>22} {:>9}  run",
+        "{:<10} {:>14} {:>9}  run",
         "state", "steps left", "time left"
     );
     for (p, t) in planned.iter().zip(&left) {
         let total = p.cfg.own_steps().total();
-        let (i, state, steps_text) = match &p.state {
-            RunState::Finished(_) => (0, "finished".to_string(), "–".to_string()),
-            RunState::Resumable { steps } => (
-                1,
-                "resumable".into(),
-                format!("{} of {total}", total - steps),
-            ),
-            RunState::Conflict { stored } => (2, "conflict".into(), format!("run key {stored}")),
-            RunState::ToDo => (3, "to do".into(), total.to_string()),
+        let pending = p.steps_left();
+        let (state, steps_text) = match &p.state {
+            RunState::Finished(_) => {
+                finished += 1;
+                ("finished", "–".to_string())
+            }
+            RunState::Conflict { stored } => {
+                conflicts += 1;
+                println!(
+                    "{:<10} {:>14} {:>9}  {} (holds run key {stored})",
+                    "conflict",
+                    "–",
+                    "–",
+                    p.cfg.name()
+                );
+                continue;
+            }
+            RunState::Resumable { .. } => {
+                resumable += 1;
+                ("resumable", format!("{} of {total}", pending.total()))
+            }
+            RunState::ToDo => {
+                to_do += 1;
+                ("to do", total.to_string())
+            }
         };
-        counts[i] += 1;
-        if i == 0 || i == 2 {
-            println!("{state:<10} {steps_text:>22} {:>9}  {}", "–", p.cfg.name());
-            continue;
+        let time = match (&p.state, t) {
+            (RunState::Finished(_), _) => "–".to_string(),
+            (_, Some(t)) => hms(*t),
+            (_, None) => "?".to_string(),
+        };
+        if !matches!(p.state, RunState::Finished(_)) {
+            steps = steps + pending;
+            match t {
+                Some(t) => seconds += t,
+                None => unpriced += 1,
+            }
         }
-        steps = steps + p.steps_left();
-        match t {
-            Some(t) => seconds += t,
-            None => unpriced += 1,
-        }
-        let time = t.map_or("?".to_string(), hms);
-        println!("{state:<10} {steps_text:>22} {time:>9}  {}", p.cfg.name());
+        println!("{state:<10} {steps_text:>14} {time:>9}  {}", p.cfg.name());
     }
     println!(
-        "\n{} finished, {} resumable, {} in conflict, {} to do in {}",
-        counts[0],
-        counts[1],
-        counts[2],
-        counts[3],
+        "\n{finished} finished, {resumable} resumable, {conflicts} in conflict, {to_do} to do in {}",
         args.out.display()
     );
-    if counts[1] + counts[3] > 0 {
+    if resumable + to_do > 0 {
         let unpriced = match unpriced {
             0 => String::new(),
             n => format!(
-                "; {n} run{} unpriced (no finished run of its case prices it)",
+                "; {n} run{} unpriced (no finished run of its case and length prices it)",
                 if n == 1 { "" } else { "s" }
             ),
         };
@@ -231,10 +250,9 @@ fn print_plan(todo: &[Unit], args: &Args) -> Result<()> {
             args.jobs
         );
     }
-    if counts[2] > 0 {
+    if conflicts > 0 {
         bail!(
-            "{} runs in {} hold results of other inputs or settings",
-            counts[2],
+            "{conflicts} runs in {} hold results of other inputs or settings",
             args.out.display()
         );
     }
