@@ -175,6 +175,15 @@ impl MethodResult {
             .sum::<Option<f64>>()?;
         (!seeds.is_empty()).then(|| sum / seeds.len() as f64)
     }
+    /// The loss part of the reward error over `seeds`: the mean of `(loss − MBO's loss) ·
+    /// 96 / 1000` (kW to the daily sum of MW over 96 steps); `None` if a seed is missing.
+    fn mean_loss_error(&self, mbo: &MethodResult, seeds: &[u64]) -> Option<f64> {
+        let sum = seeds
+            .iter()
+            .map(|&s| Some(self.seed(s)?.finals[1] - mbo.seed(s)?.finals[1]))
+            .sum::<Option<f64>>()?;
+        (!seeds.is_empty()).then(|| sum * STEPS_PER_DAY as f64 / 1e3 / seeds.len() as f64)
+    }
     /// [`Self::reduction_vs`] with the number of paired seeds only when it is fewer than
     /// either method ran (so that a table can say the reduction is over a subset).
     fn reduction_paired(
@@ -865,6 +874,36 @@ fn case_findings(results: &[MethodResult]) -> String {
             if holds { "holds" } else { "does not hold" }
         );
     }
+    // The error is a loss part and a violation part; how much of each reduction is loss.
+    if let Some(drl) = find(&Method::Drl) {
+        let parts: Vec<String> = [rdrl(0.5, BaseKind::Ambo), brdrl(0.5, 0.2, BaseKind::Ambo)]
+            .iter()
+            .filter_map(find)
+            .filter_map(|r| {
+                let seeds = common(&[r, drl]);
+                let (mine, base) = (
+                    r.mean_loss_error(mbo, &seeds)?,
+                    drl.mean_loss_error(mbo, &seeds)?,
+                );
+                (base.abs() > 1e-12).then(|| {
+                    format!(
+                        "{} {:.0} % ({mine:.4} against {base:.4}, {})",
+                        r.method.label(),
+                        100.0 * (1.0 - mine / base),
+                        seeds_text(&seeds)
+                    )
+                })
+            })
+            .collect();
+        if !parts.is_empty() {
+            let _ = writeln!(
+                out,
+                "\nOn the loss part of the reward error alone ((loss − MBO's loss) × {STEPS_PER_DAY} / 1000 \
+                 per day; the rest is c_v × violation), the reduction of DRL's: {}.",
+                parts.join("; ")
+            );
+        }
+    }
     for (base, residual) in [
         (Method::Ambo, rdrl(0.5, BaseKind::Ambo)),
         (Method::Droop, rdrl(0.5, BaseKind::Droop)),
@@ -1270,6 +1309,23 @@ mod tests {
              case33bw 1.9 h (2 runs), case69 2.0 h (1 run); in all 3.9 h (3 runs). The time of 1 \
              run resumed from a checkpoint that did not record its processes' time is \
              extrapolated at its last process's rate.\n"
+        );
+    }
+
+    #[test]
+    fn findings_split_the_reduction_into_its_loss_part() {
+        // Losses (kW): MBO 40, DRL 45, RDRL 41 → loss parts 0.48 and 0.096 per day, 80 %.
+        let with_loss = |mut r: MethodResult, kw: f64| {
+            r.per_seed.iter_mut().for_each(|s| s.finals[1] = kw);
+            r
+        };
+        let mbo = with_loss(result(Method::Mbo, &[(0, -4.0)], -4.0), 40.0);
+        let drl = with_loss(result(Method::Drl, &[(0, -4.6)], -20.0), 45.0);
+        let rdrl = with_loss(result(RDRL, &[(0, -4.1)], -4.5), 41.0);
+        let f = case_findings(&[mbo, drl, rdrl]);
+        assert!(
+            f.contains("the reduction of DRL's: rdrl-l0.5 80 % (0.0960 against 0.4800, seed 0)."),
+            "{f}"
         );
     }
 }
