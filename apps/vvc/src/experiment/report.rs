@@ -21,7 +21,7 @@ use crate::profile::STEPS_PER_DAY;
 pub const PAPER_DAYS: usize = 300;
 
 /// The paper's reductions of the final reward error relative to DRL (RDRL `λ = 0.5`,
-/// BRDRL `λ1 = 0.5, λ2 = 0.2`), per case.
+/// BRDRL `λ1 = 0.5, λ2 = 0.2`, and RDRL-E `λ = 1` from its simulation 3), per case.
 pub fn paper_reduction(case: &str, method: &Method) -> Option<f64> {
     let k = ["case33bw", "case69", "case118zh"]
         .iter()
@@ -31,6 +31,10 @@ pub fn paper_reduction(case: &str, method: &Method) -> Option<f64> {
             lambda,
             base: BaseKind::Ambo,
         } if *lambda == 0.5 => Some([0.44, 0.50, 0.75][k]),
+        Method::Rdrl {
+            lambda,
+            base: BaseKind::Ambo,
+        } if *lambda == 1.0 => Some([0.28, 0.15, 0.55][k]),
         Method::Brdrl {
             lambda1,
             lambda2,
@@ -762,6 +766,7 @@ fn case_tables(case: &str, n_days: usize, results: &[MethodResult]) -> String {
         );
     }
     t.push_str(&case_findings(results));
+    t.push_str(&rdrl_e_finding(case, n_days, results));
     t.push('\n');
     t
 }
@@ -799,6 +804,69 @@ fn seed_errors(results: &[MethodResult]) -> String {
     t
 }
 
+/// `seed 0` or `seeds 0, 1`.
+fn seeds_text(seeds: &[u64]) -> String {
+    let v: Vec<String> = seeds.iter().map(|s| s.to_string()).collect();
+    format!(
+        "seed{} {}",
+        if v.len() == 1 { "" } else { "s" },
+        v.join(", ")
+    )
+}
+
+/// Simulation 3: the share of DRL's final reward error that residual policy learning
+/// removes (DRL → RDRL-E, `λ = 1`) and the further share that learning in the reduced
+/// space removes (RDRL-E → RDRL, `λ = 0.5`) — `(e_DRL − e_RDRL-E) / e_DRL` and
+/// `(e_RDRL-E − e_RDRL) / e_DRL`, as the paper computes them — over the seeds all three
+/// and MBO ran, beside the paper's for a 300-day run. Empty unless all three ran.
+fn rdrl_e_finding(case: &str, n_days: usize, results: &[MethodResult]) -> String {
+    let find = |m: &Method| results.iter().find(|r| &r.method == m);
+    let (Some(mbo), Some(drl), Some(equal), Some(reduced)) = (
+        find(&Method::Mbo),
+        find(&Method::Drl),
+        find(&rdrl(1.0, BaseKind::Ambo)),
+        find(&rdrl(0.5, BaseKind::Ambo)),
+    ) else {
+        return String::new();
+    };
+    let seeds = common_seeds(mbo, &[drl, equal, reduced]);
+    let errors = [drl, equal, reduced].map(|r| r.mean_error(mbo, &seeds));
+    let [Some(d), Some(e), Some(r)] = errors else {
+        return String::new();
+    };
+    if d.abs() < 1e-12 {
+        return String::new();
+    }
+    let paper = |share: Option<f64>| {
+        share
+            .filter(|_| n_days == PAPER_DAYS)
+            .map_or(String::new(), |p| format!(" (paper {:.0} %)", 100.0 * p))
+    };
+    format!(
+        "\nSimulation 3 ({}): residual policy learning (drl → rdrl-l1) removes {:.0} % of DRL's \
+         final reward error{}, learning in the reduced space (rdrl-l1 → rdrl-l0.5) another {:.0} %{} \
+         (errors {d:.4}, {e:.4}, {r:.4}).\n",
+        seeds_text(&seeds),
+        100.0 * (d - e) / d,
+        paper(paper_reduction(case, &rdrl(1.0, BaseKind::Ambo))),
+        100.0 * (e - r) / d,
+        paper(paper_reduced_space_share(case)),
+    )
+}
+
+/// The paper's simulation 3: the further share of DRL's final reward error that learning
+/// in the reduced space removes (RDRL-E → RDRL, over DRL's error), 16 / 34 / 20 % on the
+/// 33 / 69 / 118-bus feeders (its section on the rationales; with RDRL-E's 28 / 15 / 55 %,
+/// [`paper_reduction`], they add up to its RDRL reductions, 44 / 50 / 75 %, within rounding).
+fn paper_reduced_space_share(case: &str) -> Option<f64> {
+    match case {
+        "case33bw" => Some(0.16),
+        "case69" => Some(0.34),
+        "case118zh" => Some(0.20),
+        _ => None,
+    }
+}
+
 /// The paper's qualitative claims checked on these runs, one sentence each, for what ran:
 /// the ordering BRDRL < RDRL < DRL of the final reward error, RDRL (and RDRL on the
 /// droop) starting at its base, and how much of the droop's gap to MBO its residuals close.
@@ -810,14 +878,6 @@ fn case_findings(results: &[MethodResult]) -> String {
     let mut out = String::new();
     // Each comparison is over the seeds every method in it (and MBO) ran.
     let common = |rs: &[&MethodResult]| common_seeds(mbo, rs);
-    let seeds_text = |seeds: &[u64]| -> String {
-        let v: Vec<String> = seeds.iter().map(|s| s.to_string()).collect();
-        format!(
-            "seed{} {}",
-            if v.len() == 1 { "" } else { "s" },
-            v.join(", ")
-        )
-    };
     let chain: Vec<&MethodResult> = [
         brdrl(0.5, 0.2, BaseKind::Ambo),
         rdrl(0.5, BaseKind::Ambo),
@@ -1327,5 +1387,25 @@ mod tests {
             f.contains("the reduction of DRL's: rdrl-l0.5 80 % (0.0960 against 0.4800, seed 0)."),
             "{f}"
         );
+    }
+
+    #[test]
+    fn simulation_3_splits_rdrls_gain_into_residual_learning_and_the_reduced_space() {
+        // Errors: DRL 0.5, RDRL-E 0.3, RDRL 0.1 → 40 % by residual learning, 40 % more by
+        // the reduced space.
+        let mbo = result(Method::Mbo, &[(0, -4.0)], -4.0);
+        let drl = result(Method::Drl, &[(0, -4.5)], -20.0);
+        let equal = result(rdrl(1.0, BaseKind::Ambo), &[(0, -4.3)], -4.5);
+        let reduced = result(RDRL, &[(0, -4.1)], -4.5);
+        let all = [mbo, drl, equal, reduced];
+        let f = rdrl_e_finding("case69", PAPER_DAYS, &all);
+        assert_eq!(
+            f,
+            "\nSimulation 3 (seed 0): residual policy learning (drl → rdrl-l1) removes 40 % of \
+             DRL's final reward error (paper 15 %), learning in the reduced space (rdrl-l1 → \
+             rdrl-l0.5) another 40 % (paper 34 %) (errors 0.5000, 0.3000, 0.1000).\n"
+        );
+        assert!(!rdrl_e_finding("case69", 16, &all).contains("paper"));
+        assert_eq!(rdrl_e_finding("case69", PAPER_DAYS, &all[..3]), "");
     }
 }
