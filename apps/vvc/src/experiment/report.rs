@@ -173,20 +173,15 @@ impl MethodResult {
     /// Mean `MBO − method` final reward over `seeds`; `None` if one is missing or there
     /// are none.
     fn mean_error(&self, mbo: &MethodResult, seeds: &[u64]) -> Option<f64> {
-        let sum = seeds
-            .iter()
-            .map(|&s| self.error_at(mbo, s))
-            .sum::<Option<f64>>()?;
-        (!seeds.is_empty()).then(|| sum / seeds.len() as f64)
+        mean_over(seeds, |s| self.error_at(mbo, s))
     }
     /// The loss part of the reward error over `seeds`: the mean of `(loss − MBO's loss) ·
     /// 96 / 1000` (kW to the daily sum of MW over 96 steps); `None` if a seed is missing.
     fn mean_loss_error(&self, mbo: &MethodResult, seeds: &[u64]) -> Option<f64> {
-        let sum = seeds
-            .iter()
-            .map(|&s| Some(self.seed(s)?.finals[1] - mbo.seed(s)?.finals[1]))
-            .sum::<Option<f64>>()?;
-        (!seeds.is_empty()).then(|| sum * STEPS_PER_DAY as f64 / 1e3 / seeds.len() as f64)
+        let kw_to_daily_mw = STEPS_PER_DAY as f64 / 1e3;
+        mean_over(seeds, |s| {
+            Some((self.seed(s)?.finals[1] - mbo.seed(s)?.finals[1]) * kw_to_daily_mw)
+        })
     }
     /// [`Self::reduction_vs`] with the number of paired seeds only when it is fewer than
     /// either method ran (so that a table can say the reduction is over a subset).
@@ -209,6 +204,12 @@ impl MethodResult {
         );
         (base.abs() > 1e-12).then(|| (1.0 - mine / base, seeds.len()))
     }
+}
+
+/// The mean of `f` over `seeds`; `None` if `f` is `None` for one of them or there are none.
+fn mean_over(seeds: &[u64], f: impl Fn(u64) -> Option<f64>) -> Option<f64> {
+    let sum = seeds.iter().map(|&s| f(s)).sum::<Option<f64>>()?;
+    (!seeds.is_empty()).then(|| sum / seeds.len() as f64)
 }
 
 /// The seeds MBO and every one of `rs` ran, in MBO's order.
