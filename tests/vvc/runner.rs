@@ -5,8 +5,9 @@ use std::path::PathBuf;
 
 use vvc::experiment::run::{DayRow, StepRow};
 use vvc::experiment::{
-    finished_in, plan, run, run_state, seconds_left, units, write_report, BaseKind, GridSpec,
-    Method, Planned, Preset, RunConfig, RunContext, RunError, RunState, StepCount, Steps, Unit,
+    finished_in, plan, run, run_state, seconds_left, seconds_on_jobs, units, write_report,
+    BaseKind, GridSpec, Method, Planned, Preset, RunConfig, RunContext, RunError, RunState,
+    StepCount, Steps, Unit,
 };
 
 /// A small, fast configuration: 2 days, learning from step 96, small networks.
@@ -505,6 +506,10 @@ fn the_plan_says_what_is_left_and_a_resumed_run_counts_its_earlier_steps() {
     // The boost's first stage is `done`, listed once.
     let names: Vec<String> = planned.iter().map(|p| p.cfg.name()).collect();
     assert_eq!(names, [done.name(), cut.name(), boost.name()]);
+    assert_eq!(
+        planned.iter().map(|p| p.unit).collect::<Vec<_>>(),
+        [0, 1, 2]
+    );
     assert!(matches!(planned[0].state, RunState::Finished(_)));
     assert!(
         matches!(planned[1].state, RunState::Resumable { steps: 96 }),
@@ -577,6 +582,42 @@ fn the_plan_says_what_is_left_and_a_resumed_run_counts_its_earlier_steps() {
         priced(2)
     );
     std::fs::remove_dir_all(dir).unwrap();
+}
+
+/// The plan's wall time on N jobs is the schedule `execute` runs: the model-based units
+/// first, then each learning unit on the first worker free (costs worked out by hand).
+#[test]
+fn the_plan_schedules_the_units_as_the_workers_take_them() {
+    let seeds = [1, 2, 3];
+    let mut units = vec![Unit {
+        runs: vec![small(Method::Mbo)],
+    }];
+    units.extend(seeds.map(|seed| Unit {
+        runs: vec![RunConfig {
+            seed,
+            ..small(Method::Drl)
+        }],
+    }));
+    let planned: Vec<Planned> = units
+        .iter()
+        .enumerate()
+        .map(|(unit, u)| Planned {
+            cfg: u.runs[0].clone(),
+            state: RunState::ToDo,
+            unit,
+        })
+        .collect();
+    let seconds = [Some(10.0), Some(30.0), Some(20.0), Some(20.0)];
+    // One job: everything in a row.
+    assert_eq!(seconds_on_jobs(&units, &planned, &seconds, 1), 80.0);
+    // Two: MBO (10), then 30 on one worker beside 20 + 20 on the other.
+    assert_eq!(seconds_on_jobs(&units, &planned, &seconds, 2), 50.0);
+    // Three: MBO, then the longest learning unit; more jobs than units change nothing.
+    assert_eq!(seconds_on_jobs(&units, &planned, &seconds, 3), 40.0);
+    assert_eq!(seconds_on_jobs(&units, &planned, &seconds, 8), 40.0);
+    // An unpriced run counts nothing.
+    let unpriced = [Some(10.0), None, Some(20.0), Some(20.0)];
+    assert_eq!(seconds_on_jobs(&units, &planned, &unpriced, 2), 30.0);
 }
 
 /// The committed results are the runs today's code runs: every one of them is found

@@ -160,6 +160,15 @@ pub fn shard(units: Vec<Unit>, k: usize, n: usize) -> Vec<Unit> {
         .collect()
 }
 
+/// The index of the first unit that learns (`units.len()` if none): [`execute`] runs the
+/// units before it, then those from it on.
+pub fn first_learning_unit(units: &[Unit]) -> usize {
+    units
+        .iter()
+        .position(|u| u.runs.iter().any(|r| r.method.learns()))
+        .unwrap_or(units.len())
+}
+
 /// Runs `units` on `jobs` worker threads; model-based units finish before learning units
 /// start, so the action cache is filled once. Returns every summary, and every failure
 /// (the other units go on).
@@ -168,10 +177,7 @@ pub fn execute(
     jobs: usize,
     ctx: &RunContext<'_>,
 ) -> (Vec<RunSummary>, Vec<RunError>) {
-    let split = units
-        .iter()
-        .position(|u| u.runs.iter().any(|r| r.method.learns()))
-        .unwrap_or(units.len());
+    let split = first_learning_unit(units);
     let summaries = Mutex::new(Vec::new());
     let errors = Mutex::new(Vec::new());
     for phase in [&units[..split], &units[split..]] {

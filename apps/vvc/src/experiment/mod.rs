@@ -15,7 +15,7 @@ pub mod run;
 
 pub use config::{BaseKind, Method, RunConfig};
 pub use grid::{execute, parse_shard, shard, units, GridSpec, Unit};
-pub use plan::{finished_in, plan, seconds_left, Planned};
+pub use plan::{finished_in, plan, seconds_left, seconds_on_jobs, Planned};
 pub use preset::Preset;
 pub use progress::{StepCount, StepKind, Steps};
 pub use provenance::Provenance;

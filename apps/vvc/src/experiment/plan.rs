@@ -7,7 +7,7 @@
 use std::path::Path;
 
 use super::config::RunConfig;
-use super::grid::Unit;
+use super::grid::{first_learning_unit, Unit};
 use super::progress::StepCount;
 use super::run::{run_state, RunError, RunState, RunSummary};
 
@@ -18,6 +18,8 @@ pub struct Planned {
     pub cfg: RunConfig,
     /// Where it stands in the output directory.
     pub state: RunState,
+    /// The index of the unit that runs it (a first stage: the boost's unit).
+    pub unit: usize,
 }
 
 impl Planned {
@@ -46,25 +48,33 @@ impl Planned {
 /// inputs or checkpoint), the error `run` would stop that run with.
 pub fn plan(units: &[Unit], out_dir: &Path) -> Result<Vec<Planned>, RunError> {
     let mut planned = Vec::new();
-    for cfg in units.iter().flat_map(|u| &u.runs) {
-        push(cfg, out_dir, &mut planned)?;
+    for (unit, u) in units.iter().enumerate() {
+        for cfg in &u.runs {
+            push(cfg, unit, out_dir, &mut planned)?;
+        }
     }
     Ok(planned)
 }
 
-fn push(cfg: &RunConfig, out_dir: &Path, planned: &mut Vec<Planned>) -> Result<(), RunError> {
+fn push(
+    cfg: &RunConfig,
+    unit: usize,
+    out_dir: &Path,
+    planned: &mut Vec<Planned>,
+) -> Result<(), RunError> {
     if planned.iter().any(|p| &p.cfg == cfg) {
         return Ok(());
     }
     let state = run_state(cfg, out_dir)?;
     if matches!(state, RunState::ToDo | RunState::Resumable { .. }) {
         if let Some(first) = cfg.first_stage() {
-            push(&first, out_dir, planned)?;
+            push(&first, unit, out_dir, planned)?;
         }
     }
     planned.push(Planned {
         cfg: cfg.clone(),
         state,
+        unit,
     });
     Ok(())
 }
@@ -139,4 +149,35 @@ pub fn seconds_left(plan: &[Planned], finished: &[RunSummary]) -> Vec<Option<f64
             Some(left.learning as f64 / rate)
         })
         .collect()
+}
+
+/// Wall seconds until `jobs` workers have run `plan` (of `units`), scheduled as
+/// [`execute`](super::grid::execute) schedules it: the model-based units, then the
+/// learning ones, each phase's units taken in order by the first worker free. A unit
+/// costs the sum of its runs' `seconds` (from [`seconds_left`]; an unpriced run counts 0).
+pub fn seconds_on_jobs(
+    units: &[Unit],
+    plan: &[Planned],
+    seconds: &[Option<f64>],
+    jobs: usize,
+) -> f64 {
+    let mut cost = vec![0.0; units.len()];
+    for (p, t) in plan.iter().zip(seconds) {
+        if let Some(c) = cost.get_mut(p.unit) {
+            *c += t.unwrap_or(0.0);
+        }
+    }
+    let split = first_learning_unit(units);
+    [&cost[..split], &cost[split..]]
+        .iter()
+        .map(|phase| {
+            let mut busy_until = vec![0.0_f64; jobs.max(1)];
+            for c in phase.iter() {
+                if let Some(first_free) = busy_until.iter_mut().min_by(|a, b| a.total_cmp(b)) {
+                    *first_free += c;
+                }
+            }
+            busy_until.into_iter().fold(0.0, f64::max)
+        })
+        .sum()
 }

@@ -7,8 +7,8 @@ use std::time::Instant;
 use anyhow::{bail, Result};
 use vvc::device::load_devices;
 use vvc::experiment::{
-    execute, finished_in, parse_shard, plan, seconds_left, shard, units, write_report, GridSpec,
-    Preset, RunContext, RunState, StepCount, Unit,
+    execute, finished_in, parse_shard, plan, seconds_left, seconds_on_jobs, shard, units,
+    write_report, GridSpec, Preset, RunContext, RunState, StepCount, Unit,
 };
 
 use crate::progress::{hms, Progress};
@@ -241,12 +241,12 @@ fn print_plan(todo: &[Unit], args: &Args) -> Result<()> {
             ),
         };
         println!(
-            "left: {} learning and {} other steps, ≈ {} of one job at the finished runs' rates \
-             (≥ {} on {} jobs){unpriced}",
+            "left: {} learning and {} other steps, ≈ {} of one job at the finished runs' rates, \
+             ≈ {} on {} jobs as they would take the units{unpriced}",
             steps.learning,
             steps.plain,
             hms(seconds),
-            hms(seconds / args.jobs as f64),
+            hms(seconds_on_jobs(todo, &planned, &left, args.jobs)),
             args.jobs
         );
     }
