@@ -9,6 +9,8 @@
 //! * [`device`] — controllable IB-ERs and SVGs, scenarios, the one injection convention;
 //! * [`opf`] — the single-period reactive-power OPF on the DistFlow SOCP relaxation
 //!   (clarabel), its AC evaluation and repair, and the model-based policies built on it;
+//! * [`dispatch`] — multi-period storage dispatch on LinDistFlow (an LP) or the
+//!   branch-flow SOCP (clarabel), the base and yardstick of battery applications;
 //! * [`profile`] — load/generation profiles and the seeded per-step scenarios.
 //!
 //! Power-system quantities are `f64`, per unit on the case's `baseMVA` unless a field
@@ -17,6 +19,7 @@
 
 pub mod case;
 pub mod device;
+pub mod dispatch;
 pub mod network;
 pub mod opf;
 pub mod pf;

@@ -1,18 +1,21 @@
 //! MATPOWER case data: the raw tables of a `.m` case file, in MATPOWER's internal units
 //! (MW, MVAr, p.u. impedances on `base_mva`), with MATPOWER bus numbers.
 //!
-//! [`parse_matpower`] reads the text; [`load_case`] resolves an embedded case name or a
+//! [`parse_matpower`] reads the text ([`parse_node_tables`] the two-table CSV format of
+//! DESL-EPFL and RL-ADN); [`load_case`] resolves an embedded case name or a
 //! path. Validation of the topology and conversion to per unit with dense indices is the
 //! job of [`crate::network::Network`].
 
 mod embedded;
 mod expr;
 mod matpower;
+mod node_tables;
 
 pub use embedded::{
     embedded_case_names, embedded_case_source, load_case, EmbeddedCase, LoadCaseError,
 };
 pub use matpower::{parse_matpower, ParseError, ParseErrorKind, MAX_POWER_PU};
+pub use node_tables::{parse_node_tables, NodeTableBases, TableError};
 
 /// MATPOWER bus type (`BUS_TYPE` column).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
