@@ -101,7 +101,8 @@ pub use policy::{
     BaseDimError, BaseInput, BasePolicy, ConstantBase, ContextError, FnBase, WithFallback,
 };
 pub use residual::{
-    PersistActor, Residual, ResidualActor, ResidualError, ResidualMap, StageError, Stochastic,
+    BoundsFit, PersistActor, Residual, ResidualActor, ResidualError, ResidualMap, StageError,
+    Stochastic,
 };
 pub use rng::SeededRng;
 pub use sac::{ConfigError, CriticLoss, GaussianActor, Guards, Sac, SacConfig, SacCritics};

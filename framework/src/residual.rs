@@ -83,20 +83,52 @@ pub struct ResidualMap {
     space: BoxSpace,
     lambda: f32,
     delta: Vec<f32>,
+    fit: BoundsFit,
 }
 
-/// The serialised form of a [`ResidualMap`] (`δ` follows from the other two).
+/// How a residual action meets the step's bounds `[lo_t, hi_t]`.
+///
+/// With `b = clip(a_b, lo_t, hi_t)`:
+///
+/// * `Clip` (the default): `a_e = clip(a_b + δ u, lo_t, hi_t)`. Where the bounds are
+///   narrower than `δ` around the base, a range of `u` maps to the same boundary action,
+///   so the critic's gradient in `u` vanishes there.
+/// * `Scale`: `a_e = b + u · min(δ, hi_t − b)` for `u ≥ 0` and `b + u · min(δ, b − lo_t)`
+///   for `u < 0`: each side of the base is scaled into the bounds, so the map is
+///   continuous, strictly increasing in `u` wherever the bounds leave room, never clips,
+///   and equals `Clip` when the bounds are wider than `δ` on both sides. For
+///   state-dependent bounds (a state of charge) this keeps the learning signal.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BoundsFit {
+    /// Clip the residual action into the bounds.
+    #[default]
+    Clip,
+    /// Scale each side of the base into the bounds.
+    Scale,
+}
+
+impl BoundsFit {
+    fn is_clip(&self) -> bool {
+        *self == BoundsFit::Clip
+    }
+}
+
+/// The serialised form of a [`ResidualMap`] (`δ` follows from the other two; `fit` is
+/// written only when it is not the default, so maps of earlier versions read the same).
 #[derive(serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawMap {
     space: BoxSpace,
     lambda: f32,
+    #[serde(default, skip_serializing_if = "BoundsFit::is_clip")]
+    fit: BoundsFit,
 }
 
 impl TryFrom<RawMap> for ResidualMap {
     type Error = ResidualError;
     fn try_from(raw: RawMap) -> Result<Self, ResidualError> {
-        ResidualMap::new(raw.space, raw.lambda)
+        Ok(ResidualMap::new(raw.space, raw.lambda)?.with_fit(raw.fit))
     }
 }
 
@@ -105,6 +137,7 @@ impl From<ResidualMap> for RawMap {
         RawMap {
             space: m.space,
             lambda: m.lambda,
+            fit: m.fit,
         }
     }
 }
@@ -120,7 +153,19 @@ impl ResidualMap {
             space,
             lambda,
             delta,
+            fit: BoundsFit::Clip,
         })
+    }
+
+    /// The same map meeting the step's bounds by `fit`.
+    pub fn with_fit(mut self, fit: BoundsFit) -> Self {
+        self.fit = fit;
+        self
+    }
+
+    /// How the map meets the step's bounds.
+    pub fn fit(&self) -> BoundsFit {
+        self.fit
     }
 
     /// The map of plain DRL over the whole box (`λ = 1`), to use with
@@ -131,6 +176,7 @@ impl ResidualMap {
             space,
             lambda: 1.0,
             delta,
+            fit: BoundsFit::Clip,
         }
     }
 
@@ -155,7 +201,8 @@ impl ResidualMap {
     }
 
     /// `out = clip(base + δ ⊙ u, lo_t, hi_t)` with the step's `bounds` (which must lie
-    /// inside the map's box); `u` must be finite in `[−1, 1]`.
+    /// inside the map's box), or its scaled form (see [`BoundsFit`]); `u` must be finite
+    /// in `[−1, 1]`.
     pub fn apply_within(
         &self,
         bounds: &BoxSpace,
@@ -178,13 +225,27 @@ impl ResidualMap {
             }
         }
         let (lo, hi) = (bounds.lo(), bounds.hi());
-        for i in 0..out.len() {
-            out[i] = (base[i] + self.delta[i] * u[i]).clamp(lo[i], hi[i]);
+        match self.fit {
+            BoundsFit::Clip => {
+                for i in 0..out.len() {
+                    out[i] = (base[i] + self.delta[i] * u[i]).clamp(lo[i], hi[i]);
+                }
+            }
+            BoundsFit::Scale => {
+                for i in 0..out.len() {
+                    let b = base[i].clamp(lo[i], hi[i]);
+                    let room = if u[i] >= 0.0 { hi[i] - b } else { b - lo[i] };
+                    out[i] = (b + u[i] * self.delta[i].min(room)).clamp(lo[i], hi[i]);
+                }
+            }
         }
         Ok(())
     }
 
     fn save_into(&self, ckpt: &mut Checkpoint) -> Result<(), CheckpointError> {
+        if !self.fit.is_clip() {
+            ckpt.set_meta("stage.fit", &self.fit)?;
+        }
         ckpt.set_meta("stage.lambda", &self.lambda)?;
         ckpt.set_meta("stage.lo", &self.space.lo())?;
         ckpt.set_meta("stage.hi", &self.space.hi())
@@ -198,8 +259,14 @@ impl ResidualMap {
             name: "stage".into(),
             reason: e,
         };
+        let fit = match ckpt.meta::<BoundsFit>("stage.fit") {
+            Err(CheckpointError::Missing(_)) => BoundsFit::Clip,
+            other => other?,
+        };
         let space = BoxSpace::new(lo, hi).map_err(|e| bad(e.to_string()))?;
-        Self::new(space, lambda).map_err(|e| bad(e.to_string()))
+        Ok(Self::new(space, lambda)
+            .map_err(|e| bad(e.to_string()))?
+            .with_fit(fit))
     }
 }
 

@@ -3,7 +3,7 @@
 use super::common::{short_train, small_sac};
 use rdrl::toy::QuadraticBandit;
 use rdrl::{
-    BasePolicy, BoxSpace, ConstantBase, CriticSet, CsvMetrics, Environment, EpisodeStatus, Learner,
+    BasePolicy, BoundsFit, BoxSpace, ConstantBase, CriticSet, CsvMetrics, Environment, EpisodeStatus, Learner,
     MemoryMetrics, ReplayBuffer, Residual, ResidualActor, ResidualError, ResidualMap, RewardSpec,
     Sac, Step, TrainError, Transition,
 };
@@ -45,6 +45,43 @@ fn residual_map_scales_and_clips() {
     assert!(BoxSpace::new(vec![1.0], vec![1.0]).is_err());
     assert!(RewardSpec::new([("a", 1.0), ("a", 2.0)]).is_err());
     assert!(RewardSpec::new([("a", -1.0)]).is_err());
+}
+
+#[test]
+fn a_scaled_map_fits_each_side_of_the_base_into_narrow_bounds() {
+    // Box [−300, 300], λ = 0.5 → δ = 150. A state of charge leaves [−100, 250].
+    let space = BoxSpace::symmetric(1, 300.0).unwrap();
+    let map = ResidualMap::new(space.clone(), 0.5)
+        .unwrap()
+        .with_fit(BoundsFit::Scale);
+    let narrow = BoxSpace::new(vec![-100.0], vec![250.0]).unwrap();
+    let mut a = [0.0f32];
+    let mut at = |base: f32, u: f32| {
+        map.apply_within(&narrow, &[base], &[u], &mut a).unwrap();
+        a[0]
+    };
+    // Room below the base 0 is 100 < δ: u = −1 reaches the bound, u = −0.5 goes halfway.
+    assert_eq!((at(0.0, -1.0), at(0.0, -0.5)), (-100.0, -50.0));
+    // Room above is 250 > δ: the clipped map's own δ u.
+    assert_eq!((at(0.0, 1.0), at(0.0, 0.4)), (150.0, 60.0));
+    // A base outside the bounds is first brought inside: 280 → 250, then only down.
+    assert_eq!((at(280.0, 1.0), at(280.0, -1.0)), (250.0, 100.0));
+    // Strictly increasing in u where there is room, so no two u give one action.
+    let xs: Vec<f32> = (-10..=10).map(|k| at(0.0, k as f32 / 10.0)).collect();
+    assert!(xs.windows(2).all(|w| w[0] < w[1]), "{xs:?}");
+    // The clipped map loses the difference between u = −1 and u = −0.7 here.
+    let clip = ResidualMap::new(space, 0.5).unwrap();
+    let mut c = [[0.0f32]; 2];
+    clip.apply_within(&narrow, &[0.0], &[-1.0], &mut c[0]).unwrap();
+    clip.apply_within(&narrow, &[0.0], &[-0.7], &mut c[1]).unwrap();
+    assert_eq!(c, [[-100.0], [-100.0]]);
+    // The fit survives a serde round trip, and the default is not written.
+    let json = serde_json::to_string(&map).unwrap();
+    assert!(json.contains("scale"), "{json}");
+    let back: ResidualMap = serde_json::from_str(&json).unwrap();
+    assert_eq!(back.fit(), BoundsFit::Scale);
+    let plain = serde_json::to_string(&ResidualMap::full(narrow)).unwrap();
+    assert!(!plain.contains("fit"), "{plain}");
 }
 
 #[test]

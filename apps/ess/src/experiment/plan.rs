@@ -1,0 +1,292 @@
+//! The reproduction: a preset's runs as tasks with dependencies, carried out by a few
+//! worker threads.
+//!
+//! λ of RDRL is chosen by a small sweep on validation days (every tenth training day, so
+//! the test days are never looked at): the RDRL runs wait for the sweep and take the λ
+//! with the best validation return; each BRDRL run waits for the RDRL run of its seed and
+//! adds a second stage with the preset's `second_lambda`.
+
+use std::sync::{Condvar, Mutex};
+
+use serde::{Deserialize, Serialize};
+
+use super::config::{EvalSet, Learning, Method, RawRun, RunConfig};
+use super::run::{run, RunContext, RunError, RunSummary, World};
+
+/// The settings of a reproduction.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Preset {
+    /// Name (`quick`, `full`).
+    pub name: String,
+    /// Seeds of the learning runs.
+    pub seeds: Vec<u64>,
+    /// Learning settings of the test runs.
+    pub learning: Learning,
+    /// λ values of the sweep (seed 0, validation days).
+    pub sweep_lambdas: Vec<f32>,
+    /// Training days of each sweep run.
+    pub sweep_days: u64,
+    /// λ of BRDRL's second stage.
+    pub second_lambda: f32,
+    /// Only the first this many evaluation days (a short reproduction).
+    pub eval_limit: Option<usize>,
+}
+
+impl Preset {
+    /// The short reproduction of the default command: about a minute on two cores.
+    pub fn quick() -> Preset {
+        Preset {
+            name: "quick".into(),
+            seeds: vec![0],
+            learning: Learning {
+                days: 3,
+                hidden: 32,
+                learning_starts_days: 1,
+                eval_every_days: 2,
+            },
+            sweep_lambdas: vec![0.2, 0.5],
+            sweep_days: 2,
+            second_lambda: 0.1,
+            eval_limit: Some(3),
+        }
+    }
+
+    /// The committed reproduction: 1000 training days, seeds 0–2, the sweep over
+    /// λ ∈ {0.1, 0.3, 0.6} with 150 days each.
+    pub fn full() -> Preset {
+        Preset {
+            name: "full".into(),
+            seeds: vec![0, 1, 2],
+            learning: Learning {
+                days: 1000,
+                hidden: 64,
+                learning_starts_days: 10,
+                eval_every_days: 500,
+            },
+            sweep_lambdas: vec![0.1, 0.3, 0.6],
+            sweep_days: 150,
+            second_lambda: 0.1,
+            eval_limit: None,
+        }
+    }
+
+    /// A preset by name.
+    pub fn named(name: &str) -> Result<Preset, String> {
+        match name {
+            "quick" => Ok(Preset::quick()),
+            "full" => Ok(Preset::full()),
+            other => Err(format!("no preset `{other}` (quick, full)")),
+        }
+    }
+}
+
+/// How a task's run is made from the summaries of the tasks it waits for.
+type Make = Box<dyn Fn(&[RunSummary]) -> Result<RunConfig, String> + Send + Sync>;
+
+/// One task: the runs it waits for (indices) and how its configuration is made.
+pub struct Task {
+    /// What it is, for `--plan`.
+    pub label: String,
+    /// Indices of the tasks it waits for.
+    pub deps: Vec<usize>,
+    make: Make,
+}
+
+/// A preset as tasks.
+pub struct Reproduction {
+    /// The tasks in the order they are started when ready.
+    pub tasks: Vec<Task>,
+}
+
+fn fixed(cfg: RunConfig) -> Task {
+    Task {
+        label: cfg.name(),
+        deps: Vec::new(),
+        make: Box::new(move |_| Ok(cfg.clone())),
+    }
+}
+
+/// The λ whose sweep run has the best validation return (`Σ saving + Σ penalty`).
+pub fn best_lambda(sweep: &[RunSummary]) -> Option<f32> {
+    sweep
+        .iter()
+        .filter_map(|s| Some((s.config.raw().lambda?, s.saving_eur + s.voltage_penalty)))
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(l, _)| l)
+}
+
+impl Reproduction {
+    /// The tasks of `preset`.
+    pub fn new(preset: &Preset) -> Result<Reproduction, String> {
+        let raw = |method, seed, lambda, learning: Option<Learning>, eval| RawRun {
+            method,
+            seed,
+            lambda,
+            first_lambda: None,
+            learning,
+            eval,
+            eval_limit: preset.eval_limit,
+        };
+        let mut tasks = vec![
+            fixed(RunConfig::new(raw(Method::Oracle, 0, None, None, EvalSet::Test))?),
+            fixed(RunConfig::new(raw(Method::Mpc, 0, None, None, EvalSet::Test))?),
+        ];
+        let sweep_learning = Learning {
+            days: preset.sweep_days,
+            learning_starts_days: preset.learning.learning_starts_days.min(preset.sweep_days - 1),
+            eval_every_days: preset.sweep_days,
+            ..preset.learning.clone()
+        };
+        let sweep: Vec<usize> = preset
+            .sweep_lambdas
+            .iter()
+            .map(|&l| {
+                let cfg = RunConfig::new(raw(
+                    Method::Rdrl,
+                    0,
+                    Some(l),
+                    Some(sweep_learning.clone()),
+                    EvalSet::Validation,
+                ))?;
+                tasks.push(fixed(cfg));
+                Ok(tasks.len() - 1)
+            })
+            .collect::<Result<_, String>>()?;
+        let mut rdrl = Vec::new();
+        for &seed in &preset.seeds {
+            let base = raw(Method::Rdrl, seed, None, Some(preset.learning.clone()), EvalSet::Test);
+            tasks.push(Task {
+                label: format!("rdrl-l<best of sweep>-d{}-s{seed}", preset.learning.days),
+                deps: sweep.clone(),
+                make: Box::new(move |sweep| {
+                    let l = best_lambda(sweep).ok_or("the λ sweep has no result")?;
+                    RunConfig::new(RawRun {
+                        lambda: Some(l),
+                        ..base.clone()
+                    })
+                }),
+            });
+            rdrl.push(tasks.len() - 1);
+        }
+        for &seed in &preset.seeds {
+            tasks.push(fixed(RunConfig::new(raw(
+                Method::Sac,
+                seed,
+                None,
+                Some(preset.learning.clone()),
+                EvalSet::Test,
+            ))?));
+        }
+        for (k, &seed) in preset.seeds.iter().enumerate() {
+            let second = preset.second_lambda;
+            tasks.push(Task {
+                label: format!("brdrl-l<best>+{second}-d{}-s{seed}", preset.learning.days),
+                deps: vec![rdrl[k]],
+                make: Box::new(move |first| {
+                    let first = first.first().ok_or("no first stage")?;
+                    let mut r = first.config.raw().clone();
+                    r.method = Method::Brdrl;
+                    r.first_lambda = r.lambda;
+                    r.lambda = Some(second);
+                    RunConfig::new(r)
+                }),
+            });
+        }
+        Ok(Reproduction { tasks })
+    }
+
+    /// Carries out every task with `jobs` workers; a task starts once the tasks it waits
+    /// for have finished. Returns the summaries (in task order) or the first error (the
+    /// other workers finish their current run and stop).
+    pub fn execute(
+        &self,
+        world: &World,
+        ctx: &RunContext<'_>,
+        jobs: usize,
+    ) -> Result<Vec<RunSummary>, RunError> {
+        enum State {
+            Pending,
+            Running,
+            Done(Box<RunSummary>),
+        }
+        struct Shared {
+            states: Vec<State>,
+            error: Option<RunError>,
+        }
+        let shared = Mutex::new(Shared {
+            states: self.tasks.iter().map(|_| State::Pending).collect(),
+            error: None,
+        });
+        let changed = Condvar::new();
+        let worker = || loop {
+            let (index, cfg) = {
+                let mut s = shared.lock().unwrap_or_else(|e| e.into_inner());
+                loop {
+                    if s.error.is_some() {
+                        return;
+                    }
+                    let ready = self.tasks.iter().enumerate().find(|(i, t)| {
+                        matches!(s.states[*i], State::Pending)
+                            && t.deps.iter().all(|&d| matches!(s.states[d], State::Done(_)))
+                    });
+                    if let Some((i, t)) = ready {
+                        let deps: Vec<RunSummary> = t
+                            .deps
+                            .iter()
+                            .filter_map(|&d| match &s.states[d] {
+                                State::Done(x) => Some((**x).clone()),
+                                _ => None,
+                            })
+                            .collect();
+                        match (t.make)(&deps) {
+                            Ok(cfg) => {
+                                s.states[i] = State::Running;
+                                break (i, cfg);
+                            }
+                            Err(message) => {
+                                s.error = Some(RunError::Setup {
+                                    run: t.label.clone(),
+                                    message,
+                                });
+                                changed.notify_all();
+                                return;
+                            }
+                        }
+                    }
+                    if !s.states.iter().any(|x| matches!(x, State::Running)) {
+                        return;
+                    }
+                    s = changed.wait(s).unwrap_or_else(|e| e.into_inner());
+                }
+            };
+            let result = run(&cfg, world, ctx);
+            let mut s = shared.lock().unwrap_or_else(|e| e.into_inner());
+            match result {
+                Ok(summary) => s.states[index] = State::Done(Box::new(summary)),
+                Err(e) => {
+                    s.states[index] = State::Pending;
+                    s.error.get_or_insert(e);
+                }
+            }
+            changed.notify_all();
+        };
+        std::thread::scope(|scope| {
+            for _ in 0..jobs.max(1) {
+                scope.spawn(worker);
+            }
+        });
+        let s = shared.into_inner().unwrap_or_else(|e| e.into_inner());
+        if let Some(e) = s.error {
+            return Err(e);
+        }
+        Ok(s
+            .states
+            .into_iter()
+            .filter_map(|x| match x {
+                State::Done(x) => Some(*x),
+                _ => None,
+            })
+            .collect())
+    }
+}
