@@ -2,8 +2,9 @@
 
 use criterion::criterion_main;
 
+mod ess;
 mod opf;
 mod pf;
 mod sac;
 
-criterion_main!(pf::benches, opf::benches, sac::benches);
+criterion_main!(pf::benches, opf::benches, sac::benches, ess::benches);

@@ -158,9 +158,15 @@ impl Series {
                 let x = if v.is_empty() {
                     f64::NAN
                 } else {
-                    v.parse::<f64>().ok().filter(|x| x.is_finite()).ok_or_else(|| {
-                        err(line, format!("{} = `{v}` is not a finite number", header[k]))
-                    })?
+                    v.parse::<f64>()
+                        .ok()
+                        .filter(|x| x.is_finite())
+                        .ok_or_else(|| {
+                            err(
+                                line,
+                                format!("{} = `{v}` is not a finite number", header[k]),
+                            )
+                        })?
                 };
                 row.push(x);
             }
@@ -177,10 +183,16 @@ impl Series {
                         r.checked_sub(1).map(|p| rows[p][k]),
                         rows.get(r + 1).map(|n| n[k]),
                     ) else {
-                        return Err(err(line, format!("{} is empty in the first or last row", header[k + 1])));
+                        return Err(err(
+                            line,
+                            format!("{} is empty in the first or last row", header[k + 1]),
+                        ));
                     };
                     if prev.is_nan() || next.is_nan() {
-                        return Err(err(line, format!("{} is empty in two rows in a row", header[k + 1])));
+                        return Err(err(
+                            line,
+                            format!("{} is empty in two rows in a row", header[k + 1]),
+                        ));
                     }
                     rows[r][k] = 0.5 * (prev + next);
                     filled.push((line, header[k + 1].to_string()));
@@ -197,7 +209,10 @@ impl Series {
             if slot != day.len() {
                 return Err(err(
                     *line,
-                    format!("date_time = `{stamp}` is slot {slot}, expected slot {} of its day", day.len()),
+                    format!(
+                        "date_time = `{stamp}` is slot {slot}, expected slot {} of its day",
+                        day.len()
+                    ),
                 ));
             }
             day.push(r);
@@ -207,7 +222,10 @@ impl Series {
         for (date, idx) in by_date {
             if idx.len() != SLOTS {
                 let (line, _) = stamps[idx[0]];
-                return Err(err(line, format!("{date} has {} rows, a day needs {SLOTS}", idx.len())));
+                return Err(err(
+                    line,
+                    format!("{date} has {} rows, a day needs {SLOTS}", idx.len()),
+                ));
             }
             let mut net_load_mw = Vec::with_capacity(SLOTS);
             let mut price = Vec::with_capacity(SLOTS);
@@ -282,7 +300,9 @@ fn pv_map(net: &Network, pv_columns: (&str, &str)) -> Result<Vec<Option<String>>
             line: i + 1,
             what,
         };
-        let (node, column) = l.split_once(',').ok_or_else(|| err(format!("`{l}` is not `node,pv_column`")))?;
+        let (node, column) = l
+            .split_once(',')
+            .ok_or_else(|| err(format!("`{l}` is not `node,pv_column`")))?;
         let bus = node
             .parse::<usize>()
             .ok()
@@ -328,7 +348,10 @@ mod tests {
         assert!((s.days[d].price[82] - 39.9).abs() < 1e-12);
         assert!(s.test.contains(&d));
         // Net load at the slack is 0 (its column is dropped).
-        assert!(s.days.iter().all(|d| d.net_load_mw.iter().all(|r| r[0] == 0.0)));
+        assert!(s
+            .days
+            .iter()
+            .all(|d| d.net_load_mw.iter().all(|r| r[0] == 0.0)));
     }
 
     #[test]
@@ -339,7 +362,11 @@ mod tests {
         let (head, tail) = text.split_at(second_line_end);
         let broken = head.replacen(",97.44119,", ",abc,", 1) + tail;
         let e = Series::parse(&net, ("ts.csv", &broken), PV_COLUMNS).unwrap_err();
-        assert!(e.to_string().starts_with("ts.csv:2: active_power_node_1 = `abc`"), "{e}");
+        assert!(
+            e.to_string()
+                .starts_with("ts.csv:2: active_power_node_1 = `abc`"),
+            "{e}"
+        );
         let shifted = text.replacen("2020-07-17 00:15:00", "2020-07-17 00:20:00", 1);
         let e = Series::parse(&net, ("ts.csv", &shifted), PV_COLUMNS).unwrap_err();
         assert!(e.to_string().contains("ts.csv:3: date_time"), "{e}");

@@ -30,7 +30,7 @@ use grid::network::Network;
 use grid::pf::{Injections, PfError, PfOptions, PfSolution, PowerFlow};
 use rand::{Rng, SeedableRng};
 use rdrl::{
-    BoxSpace, Checkpoint, CheckpointError, EpisodeStatus, Environment, RewardSpec, SeededRng, Step,
+    BoxSpace, Checkpoint, CheckpointError, Environment, EpisodeStatus, RewardSpec, SeededRng, Step,
 };
 use serde::{Deserialize, Serialize};
 
@@ -215,7 +215,9 @@ impl EssEnv {
     /// start energies, and returns the first observation.
     pub fn start_day(&mut self, day: usize) -> Result<Vec<f32>, EssError> {
         if day >= self.series.days.len() {
-            return Err(EssError::Setup(format!("day index {day} is not in the series")));
+            return Err(EssError::Setup(format!(
+                "day index {day} is not in the series"
+            )));
         }
         self.context = EssContext {
             day,
@@ -234,11 +236,13 @@ impl EssEnv {
             p_pu: load_mw.iter().map(|p| -p / base).collect(),
             q_pu: vec![0.0; load_mw.len()],
         };
-        self.pf.solve(&inj, &self.opts).map_err(|source| EssError::PowerFlow {
-            date: self.series.days[day].date.clone(),
-            slot,
-            source,
-        })
+        self.pf
+            .solve(&inj, &self.opts)
+            .map_err(|source| EssError::PowerFlow {
+                date: self.series.days[day].date.clone(),
+                slot,
+                source,
+            })
     }
 
     /// The no-battery power flows of `day`, each warm-started from the previous slot's
@@ -250,8 +254,10 @@ impl EssEnv {
         let base = self.pf.network().base_mva;
         for (slot, load) in series.days[day].net_load_mw.iter().enumerate() {
             let sol = self.solve(day, slot, load)?;
-            out.import_mw.push(sol.p_inj_pu[self.pf.network().slack] * base);
-            out.vm_watch.push(self.buses.iter().map(|&b| sol.vm_pu[b]).collect());
+            out.import_mw
+                .push(sol.p_inj_pu[self.pf.network().slack] * base);
+            out.vm_watch
+                .push(self.buses.iter().map(|&b| sol.vm_pu[b]).collect());
             out.warm.push((sol.vm_pu, sol.va_rad));
         }
         Ok(out)
@@ -283,7 +289,10 @@ impl EssEnv {
 
 /// RL-ADN's penalty of the voltages `vm` (p.u.) at the battery buses: `100 Σ min(0, 0.05 − |1 − V|)`.
 pub fn voltage_penalty(vm: impl IntoIterator<Item = f64>) -> f64 {
-    PENALTY * vm.into_iter().map(|v| (BAND - (1.0 - v).abs()).min(0.0)).sum::<f64>()
+    PENALTY
+        * vm.into_iter()
+            .map(|v| (BAND - (1.0 - v).abs()).min(0.0))
+            .sum::<f64>()
 }
 
 impl Environment for EssEnv {
@@ -355,7 +364,8 @@ impl Environment for EssEnv {
         let price = d.price[slot];
         let saving = price * DT_H * (import0_mw - import_mw);
         let voltage = voltage_penalty(self.buses.iter().map(|&b| sol.vm_pu[b]));
-        self.fleet.step_energy(&mut self.context.energy_kwh, &power_kw);
+        self.fleet
+            .step_energy(&mut self.context.energy_kwh, &power_kw);
         self.context.slot += 1;
         self.bounds = self.fleet.bounds(&self.context.energy_kwh);
         self.last = Some(AcStep {
@@ -403,7 +413,9 @@ impl Environment for EssEnv {
         {
             return Err(invalid("day, slot or energies out of range".into()));
         }
-        let baseline = self.baseline_of(s.day).map_err(|e| invalid(e.to_string()))?;
+        let baseline = self
+            .baseline_of(s.day)
+            .map_err(|e| invalid(e.to_string()))?;
         self.baseline = baseline;
         self.context = EssContext {
             day: s.day,

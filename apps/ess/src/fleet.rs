@@ -120,21 +120,30 @@ impl Fleet {
             .map(|b| {
                 net.bus_index(b.node)
                     .filter(|&i| i != net.slack)
-                    .ok_or_else(|| format!("battery node {} is not a load node of {}", b.node, net.name))
+                    .ok_or_else(|| {
+                        format!("battery node {} is not a load node of {}", b.node, net.name)
+                    })
             })
             .collect()
     }
 
     /// The action box `[−p̄, p̄]` (kW).
     pub fn action_space(&self) -> BoxSpace {
-        let hi: Vec<f32> = self.batteries.iter().map(|b| b.power_max_kw as f32).collect();
+        let hi: Vec<f32> = self
+            .batteries
+            .iter()
+            .map(|b| b.power_max_kw as f32)
+            .collect();
         let lo = hi.iter().map(|h| -h).collect();
         BoxSpace::new(lo, hi).expect("a fleet's limits are positive and finite")
     }
 
     /// Energy at the start of a day, kWh.
     pub fn start_energy_kwh(&self) -> Vec<f64> {
-        self.batteries.iter().map(|b| b.soc_start * b.capacity_kwh).collect()
+        self.batteries
+            .iter()
+            .map(|b| b.soc_start * b.capacity_kwh)
+            .collect()
     }
 
     /// The powers (kW) that keep every battery within its limits after one step from
@@ -143,8 +152,13 @@ impl Fleet {
     pub fn bounds(&self, energy_kwh: &[f64]) -> BoxSpace {
         let (mut lo, mut hi) = (Vec::new(), Vec::new());
         for (b, &e) in self.batteries.iter().zip(energy_kwh) {
-            let l = (-b.power_max_kw).max((b.soc_min * b.capacity_kwh - e) / DT_H).min(0.0);
-            let h = b.power_max_kw.min((b.soc_max * b.capacity_kwh - e) / DT_H).max(0.0);
+            let l = (-b.power_max_kw)
+                .max((b.soc_min * b.capacity_kwh - e) / DT_H)
+                .min(0.0);
+            let h = b
+                .power_max_kw
+                .min((b.soc_max * b.capacity_kwh - e) / DT_H)
+                .max(0.0);
             lo.push(inward(l, true));
             hi.push(inward(h, false));
         }
@@ -202,7 +216,10 @@ mod tests {
         let fleet = Fleet::rl_adn();
         // 1000 kWh, SoC 0.79: at most 40 kW of charging in 15 minutes; discharge at 300.
         let b = fleet.bounds(&[790.0; 5]);
-        assert!((b.hi()[0] - 40.0).abs() < 1e-4 && b.lo()[0] == -300.0, "{b:?}");
+        assert!(
+            (b.hi()[0] - 40.0).abs() < 1e-4 && b.lo()[0] == -300.0,
+            "{b:?}"
+        );
         let b = fleet.bounds(&[200.0; 5]);
         assert_eq!((b.lo()[0], b.hi()[0]), (0.0, 300.0));
         for k in 0..=600 {

@@ -104,7 +104,9 @@ impl Mpc {
             (true, _) | (_, Forecast::Perfect) => today,
             _ => &self.mean,
         };
-        let load: Vec<Vec<f64>> = (slot..SLOTS).map(|t| rest(t).net_load_mw[t].clone()).collect();
+        let load: Vec<Vec<f64>> = (slot..SLOTS)
+            .map(|t| rest(t).net_load_mw[t].clone())
+            .collect();
         let price: Vec<f64> = (slot..SLOTS).map(|t| rest(t).price[t]).collect();
         let energy: Vec<f64> = energy_kwh.iter().map(|e| e / 1000.0).collect();
         let horizon = Horizon {
@@ -155,7 +157,11 @@ pub fn oracle_plan(
     let d = &series.days[day];
     let n = d.net_load_mw[0].len();
     let zeros = vec![vec![0.0; n]; SLOTS];
-    let energy: Vec<f64> = fleet.start_energy_kwh().iter().map(|e| e / 1000.0).collect();
+    let energy: Vec<f64> = fleet
+        .start_energy_kwh()
+        .iter()
+        .map(|e| e / 1000.0)
+        .collect();
     let horizon = Horizon {
         load_p_mw: &d.net_load_mw,
         load_q_mvar: &zeros,

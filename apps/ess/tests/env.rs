@@ -42,7 +42,14 @@ fn the_state_of_charge_never_leaves_its_limits_whatever_the_action() {
 fn the_reward_equals_a_recomputation_from_an_independent_power_flow() {
     let (net, series) = setup();
     let day = series.test[3];
-    let mut env = EssEnv::new(&net, Arc::clone(&series), Fleet::rl_adn(), vec![day], DayOrder::InOrder).unwrap();
+    let mut env = EssEnv::new(
+        &net,
+        Arc::clone(&series),
+        Fleet::rl_adn(),
+        vec![day],
+        DayOrder::InOrder,
+    )
+    .unwrap();
     env.reset(Some(0)).unwrap();
     let buses = env.battery_buses().to_vec();
     let mut pf = PowerFlow::new(&net).unwrap();
@@ -55,21 +62,33 @@ fn the_reward_equals_a_recomputation_from_an_independent_power_flow() {
         // Independently: clamp, two cold power flows (with and without), the formulas. The
         // environment warm-starts its Newton steps, so the two agree to its tolerance
         // (1e-8 p.u. of mismatch: about 1e-7 € at 50 €/MWh over 15 minutes).
-        let p: Vec<f64> = (0..5).map(|i| a[i].clamp(b.lo()[i], b.hi()[i]) as f64).collect();
+        let p: Vec<f64> = (0..5)
+            .map(|i| a[i].clamp(b.lo()[i], b.hi()[i]) as f64)
+            .collect();
         let load0 = &series.days[day].net_load_mw[t];
         let mut load = load0.clone();
         for (k, &bus) in buses.iter().enumerate() {
             load[bus] += p[k] / 1000.0;
         }
         let flow = |pf: &mut PowerFlow, l: &[f64]| {
-            let inj = Injections { p_pu: l.iter().map(|x| -x).collect(), q_pu: vec![0.0; l.len()] };
+            let inj = Injections {
+                p_pu: l.iter().map(|x| -x).collect(),
+                q_pu: vec![0.0; l.len()],
+            };
             pf.solve_cold(&inj, &PfOptions::default()).unwrap()
         };
         let with = flow(&mut pf, &load);
         let without = flow(&mut pf, load0);
         let saving = series.days[day].price[t] * DT_H * (without.p_inj_pu[0] - with.p_inj_pu[0]);
-        let pen: f64 = buses.iter().map(|&b| 100.0 * (0.05 - (1.0 - with.vm_pu[b]).abs()).min(0.0)).sum();
-        assert!((st.reward[0] - saving).abs() < 1e-6, "slot {t}: {} vs {saving}", st.reward[0]);
+        let pen: f64 = buses
+            .iter()
+            .map(|&b| 100.0 * (0.05 - (1.0 - with.vm_pu[b]).abs()).min(0.0))
+            .sum();
+        assert!(
+            (st.reward[0] - saving).abs() < 1e-6,
+            "slot {t}: {} vs {saving}",
+            st.reward[0]
+        );
         assert!((st.reward[1] - pen).abs() < 1e-6, "slot {t}");
         assert!((voltage_penalty(buses.iter().map(|&b| with.vm_pu[b])) - pen).abs() < 1e-12);
         for k in 0..5 {
@@ -85,7 +104,14 @@ fn same_seed_same_days_and_a_restored_state_continues_exactly() {
     let (net, series) = setup();
     let pool = series.train.clone();
     let run = |cut: Option<usize>| {
-        let mut env = EssEnv::new(&net, Arc::clone(&series), Fleet::rl_adn(), pool.clone(), DayOrder::Random).unwrap();
+        let mut env = EssEnv::new(
+            &net,
+            Arc::clone(&series),
+            Fleet::rl_adn(),
+            pool.clone(),
+            DayOrder::Random,
+        )
+        .unwrap();
         let mut obs = env.reset(Some(11)).unwrap();
         let mut out = Vec::new();
         for t in 0..250 {
@@ -93,13 +119,25 @@ fn same_seed_same_days_and_a_restored_state_continues_exactly() {
                 let mut ck = Checkpoint::default();
                 env.save_state("env", &mut ck).unwrap();
                 let bytes = ck.to_bytes().unwrap();
-                env = EssEnv::new(&net, Arc::clone(&series), Fleet::rl_adn(), pool.clone(), DayOrder::Random).unwrap();
-                env.load_state("env", &Checkpoint::from_bytes(&bytes).unwrap()).unwrap();
+                env = EssEnv::new(
+                    &net,
+                    Arc::clone(&series),
+                    Fleet::rl_adn(),
+                    pool.clone(),
+                    DayOrder::Random,
+                )
+                .unwrap();
+                env.load_state("env", &Checkpoint::from_bytes(&bytes).unwrap())
+                    .unwrap();
             }
             let a = [100.0 * (t as f32).sin(), -150.0, 50.0, 0.0, 300.0];
             let st = env.step(&a).unwrap();
             out.push((obs.clone(), st.reward.clone()));
-            obs = if st.status.is_done() { env.reset(None).unwrap() } else { st.obs };
+            obs = if st.status.is_done() {
+                env.reset(None).unwrap()
+            } else {
+                st.obs
+            };
         }
         out
     };
@@ -123,18 +161,35 @@ fn the_mpc_plan_is_feasible_on_its_own_model_and_its_first_action_within_bounds(
         for k in 0..5 {
             assert!(p[k].abs() <= 0.3 + 1e-7, "{p:?}");
             e[k] += p[k] * 1000.0 * DT_H;
-            assert!((200.0 - 1e-4..=800.0 + 1e-4).contains(&e[k]), "t {t}: {e:?}");
+            assert!(
+                (200.0 - 1e-4..=800.0 + 1e-4).contains(&e[k]),
+                "t {t}: {e:?}"
+            );
             assert!((plan.energy_mwh[t][k] * 1000.0 - e[k]).abs() < 1e-5);
         }
     }
     let bounds = fleet.bounds(&energy);
     let mut base = mpc.clone();
-    let mut env = EssEnv::new(&net, Arc::clone(&series), fleet, vec![day], DayOrder::InOrder).unwrap();
+    let mut env = EssEnv::new(
+        &net,
+        Arc::clone(&series),
+        fleet,
+        vec![day],
+        DayOrder::InOrder,
+    )
+    .unwrap();
     let obs = env.reset(Some(0)).unwrap();
     let mut a = [0.0f32; 5];
-    base.base_action(&BaseInput::from_env(&env, &obs), &mut a).unwrap();
+    base.base_action(&BaseInput::from_env(&env, &obs), &mut a)
+        .unwrap();
     let start = Fleet::rl_adn().bounds(&Fleet::rl_adn().start_energy_kwh());
-    assert!(a.iter().zip(start.lo()).all(|(x, l)| *x >= l - 1e-3), "{a:?}");
-    assert!(a.iter().zip(start.hi()).all(|(x, h)| *x <= h + 1e-3), "{a:?}");
+    assert!(
+        a.iter().zip(start.lo()).all(|(x, l)| *x >= l - 1e-3),
+        "{a:?}"
+    );
+    assert!(
+        a.iter().zip(start.hi()).all(|(x, h)| *x <= h + 1e-3),
+        "{a:?}"
+    );
     let _ = bounds;
 }

@@ -76,6 +76,10 @@ pub struct RawRun {
     /// BRDRL: the first (RDRL) stage's λ.
     #[serde(default)]
     pub first_lambda: Option<f32>,
+    /// BRDRL: the first stage's training days, when they differ from the second's
+    /// (`learning.days`). Not written when absent, so other runs' keys do not change.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub first_days: Option<u64>,
     /// Learning settings (learning methods only).
     #[serde(default)]
     pub learning: Option<Learning>,
@@ -123,7 +127,10 @@ impl RunConfig {
             });
         }
         if !learns && raw.seed != 0 {
-            return Err(format!("method `{m}` is deterministic: seed = {} would be ignored", raw.seed));
+            return Err(format!(
+                "method `{m}` is deterministic: seed = {} would be ignored",
+                raw.seed
+            ));
         }
         let wants_lambda = matches!(raw.method, Method::Rdrl | Method::Brdrl);
         if wants_lambda != raw.lambda.is_some() {
@@ -135,12 +142,26 @@ impl RunConfig {
         if (raw.method == Method::Brdrl) != raw.first_lambda.is_some() {
             return Err(format!(
                 "`first_lambda` is for brdrl only (the λ of its first stage); method `{m}` {}",
-                if raw.method == Method::Brdrl { "needs it" } else { "takes none" }
+                if raw.method == Method::Brdrl {
+                    "needs it"
+                } else {
+                    "takes none"
+                }
             ));
+        }
+        if raw.first_days.is_some() && raw.method != Method::Brdrl {
+            return Err(format!(
+                "`first_days` is for brdrl only; method `{m}` takes none"
+            ));
+        }
+        if raw.first_days.is_some_and(|d| !(1..=100_000).contains(&d)) {
+            return Err("first_days must lie in 1..=100000".into());
         }
         for (field, l) in [("lambda", raw.lambda), ("first_lambda", raw.first_lambda)] {
             if let Some(l) = l.filter(|l| !lambda_ok(*l)) {
-                return Err(format!("{field} = {l} must lie in (0, 1] with at most 3 decimals"));
+                return Err(format!(
+                    "{field} = {l} must lie in (0, 1] with at most 3 decimals"
+                ));
             }
         }
         if let Some(l) = &raw.learning {
@@ -148,7 +169,10 @@ impl RunConfig {
                 return Err(format!("learning.days = {} must lie in 1..=100000", l.days));
             }
             if !(1..=1024).contains(&l.hidden) {
-                return Err(format!("learning.hidden = {} must lie in 1..=1024", l.hidden));
+                return Err(format!(
+                    "learning.hidden = {} must lie in 1..=1024",
+                    l.hidden
+                ));
             }
             if l.learning_starts_days >= l.days {
                 return Err(format!(
@@ -183,7 +207,10 @@ impl RunConfig {
             name += &format!("{}{l}", if r.first_lambda.is_some() { "+" } else { "-l" });
         }
         if let Some(l) = &r.learning {
-            name += &format!("-d{}", l.days);
+            match r.first_days {
+                Some(first) => name += &format!("-d{first}+{}", l.days),
+                None => name += &format!("-d{}", l.days),
+            }
         }
         if r.eval == EvalSet::Validation {
             name += "-val";
@@ -201,10 +228,14 @@ impl RunConfig {
     pub fn first_stage(&self) -> Option<RunConfig> {
         let r = &self.0;
         let first = r.first_lambda?;
+        let mut learning = r.learning.clone()?;
+        learning.days = r.first_days.unwrap_or(learning.days);
         Some(RunConfig(RawRun {
             method: Method::Rdrl,
             lambda: Some(first),
             first_lambda: None,
+            first_days: None,
+            learning: Some(learning),
             ..r.clone()
         }))
     }
@@ -229,6 +260,7 @@ mod tests {
             seed: 0,
             lambda: None,
             first_lambda: None,
+            first_days: None,
             learning: None,
             eval: EvalSet::Test,
             eval_limit: None,
@@ -245,11 +277,15 @@ mod tests {
         assert!(RunConfig::new(r).unwrap_err().contains("seed = 3"));
         let mut r = raw(Method::Rdrl);
         r.learning = Some(learning());
-        assert!(RunConfig::new(r.clone()).unwrap_err().contains("needs `lambda`"));
+        assert!(RunConfig::new(r.clone())
+            .unwrap_err()
+            .contains("needs `lambda`"));
         r.lambda = Some(1e-30);
         assert!(RunConfig::new(r).unwrap_err().contains("3 decimals"));
         let json = r#"{"method":"sac","eval":"test","learning":{"days":5,"hidden":8,"learning_starts_days":9,"eval_every_days":1}}"#;
-        let e = serde_json::from_str::<RunConfig>(json).unwrap_err().to_string();
+        let e = serde_json::from_str::<RunConfig>(json)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("learning_starts_days = 9"), "{e}");
     }
 
@@ -263,6 +299,14 @@ mod tests {
         let c = RunConfig::new(r).unwrap();
         assert_eq!(c.name(), "brdrl-l0.3+0.1-d10-s2");
         assert_eq!(c.first_stage().unwrap().name(), "rdrl-l0.3-d10-s2");
+        let mut r = c.raw().clone();
+        r.first_days = Some(40);
+        let c = RunConfig::new(r).unwrap();
+        assert_eq!(c.name(), "brdrl-l0.3+0.1-d40+10-s2");
+        assert_eq!(c.first_stage().unwrap().name(), "rdrl-l0.3-d40-s2");
+        // Absent, the field is not written: the keys of other runs do not move.
+        let json = serde_json::to_string(&c.first_stage().unwrap()).unwrap();
+        assert!(!json.contains("first_days"), "{json}");
         let mut v = raw(Method::Mpc);
         v.eval = EvalSet::Validation;
         assert_eq!(RunConfig::new(v).unwrap().name(), "mpc-val");

@@ -29,6 +29,8 @@ pub struct Preset {
     pub sweep_days: u64,
     /// λ of BRDRL's second stage.
     pub second_lambda: f32,
+    /// Training days of BRDRL's second stage (its first is the RDRL run of `learning`).
+    pub second_days: u64,
     /// Only the first this many evaluation days (a short reproduction).
     pub eval_limit: Option<usize>,
 }
@@ -48,12 +50,14 @@ impl Preset {
             sweep_lambdas: vec![0.2, 0.5],
             sweep_days: 2,
             second_lambda: 0.1,
+            second_days: 2,
             eval_limit: Some(3),
         }
     }
 
     /// The committed reproduction: 1000 training days, seeds 0–2, the sweep over
-    /// λ ∈ {0.1, 0.3, 0.6} with 150 days each.
+    /// λ ∈ {0.1, 0.3, 0.6} with 150 days each, BRDRL's second stage 300 days on the
+    /// 1000-day RDRL stage (1300 days in all: what two cores allowed in one session).
     pub fn full() -> Preset {
         Preset {
             name: "full".into(),
@@ -67,6 +71,7 @@ impl Preset {
             sweep_lambdas: vec![0.1, 0.3, 0.6],
             sweep_days: 150,
             second_lambda: 0.1,
+            second_days: 300,
             eval_limit: None,
         }
     }
@@ -124,17 +129,33 @@ impl Reproduction {
             seed,
             lambda,
             first_lambda: None,
+            first_days: None,
             learning,
             eval,
             eval_limit: preset.eval_limit,
         };
         let mut tasks = vec![
-            fixed(RunConfig::new(raw(Method::Oracle, 0, None, None, EvalSet::Test))?),
-            fixed(RunConfig::new(raw(Method::Mpc, 0, None, None, EvalSet::Test))?),
+            fixed(RunConfig::new(raw(
+                Method::Oracle,
+                0,
+                None,
+                None,
+                EvalSet::Test,
+            ))?),
+            fixed(RunConfig::new(raw(
+                Method::Mpc,
+                0,
+                None,
+                None,
+                EvalSet::Test,
+            ))?),
         ];
         let sweep_learning = Learning {
             days: preset.sweep_days,
-            learning_starts_days: preset.learning.learning_starts_days.min(preset.sweep_days - 1),
+            learning_starts_days: preset
+                .learning
+                .learning_starts_days
+                .min(preset.sweep_days - 1),
             eval_every_days: preset.sweep_days,
             ..preset.learning.clone()
         };
@@ -155,7 +176,13 @@ impl Reproduction {
             .collect::<Result<_, String>>()?;
         let mut rdrl = Vec::new();
         for &seed in &preset.seeds {
-            let base = raw(Method::Rdrl, seed, None, Some(preset.learning.clone()), EvalSet::Test);
+            let base = raw(
+                Method::Rdrl,
+                seed,
+                None,
+                Some(preset.learning.clone()),
+                EvalSet::Test,
+            );
             tasks.push(Task {
                 label: format!("rdrl-l<best of sweep>-d{}-s{seed}", preset.learning.days),
                 deps: sweep.clone(),
@@ -179,9 +206,12 @@ impl Reproduction {
             ))?));
         }
         for (k, &seed) in preset.seeds.iter().enumerate() {
-            let second = preset.second_lambda;
+            let (second, second_days) = (preset.second_lambda, preset.second_days);
             tasks.push(Task {
-                label: format!("brdrl-l<best>+{second}-d{}-s{seed}", preset.learning.days),
+                label: format!(
+                    "brdrl-l<best>+{second}-d{}+{second_days}-s{seed}",
+                    preset.learning.days
+                ),
                 deps: vec![rdrl[k]],
                 make: Box::new(move |first| {
                     let first = first.first().ok_or("no first stage")?;
@@ -189,6 +219,13 @@ impl Reproduction {
                     r.method = Method::Brdrl;
                     r.first_lambda = r.lambda;
                     r.lambda = Some(second);
+                    if let Some(l) = r.learning.as_mut() {
+                        if l.days != second_days {
+                            r.first_days = Some(l.days);
+                            l.days = second_days;
+                            l.eval_every_days = l.eval_every_days.min((second_days / 2).max(1));
+                        }
+                    }
                     RunConfig::new(r)
                 }),
             });
@@ -228,7 +265,9 @@ impl Reproduction {
                     }
                     let ready = self.tasks.iter().enumerate().find(|(i, t)| {
                         matches!(s.states[*i], State::Pending)
-                            && t.deps.iter().all(|&d| matches!(s.states[d], State::Done(_)))
+                            && t.deps
+                                .iter()
+                                .all(|&d| matches!(s.states[d], State::Done(_)))
                     });
                     if let Some((i, t)) = ready {
                         let deps: Vec<RunSummary> = t
@@ -280,8 +319,7 @@ impl Reproduction {
         if let Some(e) = s.error {
             return Err(e);
         }
-        Ok(s
-            .states
+        Ok(s.states
             .into_iter()
             .filter_map(|x| match x {
                 State::Done(x) => Some(*x),

@@ -48,7 +48,10 @@ pub fn read_runs(out: &Path) -> Result<(Vec<FinishedRun>, Vec<String>), ReportEr
         .filter_map(|e| e.ok())
         .filter(|e| e.path().is_dir())
         .map(|e| e.path())
-        .filter(|p| !p.file_name().is_some_and(|n| n.to_string_lossy().starts_with('.')));
+        .filter(|p| {
+            !p.file_name()
+                .is_some_and(|n| n.to_string_lossy().starts_with('.'))
+        });
     let mut dirs: Vec<_> = entries.collect();
     dirs.sort();
     for dir in dirs {
@@ -61,8 +64,12 @@ pub fn read_runs(out: &Path) -> Result<(Vec<FinishedRun>, Vec<String>), ReportEr
             }
             Err(why) => return Err(ReportError::Run(why)),
         }
-        let name = dir.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
-        let summary = super::run::read_summary(&dir, &name).map_err(|e| ReportError::Run(e.to_string()))?;
+        let name = dir
+            .file_name()
+            .map(|n| n.to_string_lossy().to_string())
+            .unwrap_or_default();
+        let summary =
+            super::run::read_summary(&dir, &name).map_err(|e| ReportError::Run(e.to_string()))?;
         if summary.name != name {
             return Err(ReportError::Run(format!(
                 "{shown}: its summary names run `{}`, not the folder's",
@@ -86,7 +93,10 @@ pub fn read_runs(out: &Path) -> Result<(Vec<FinishedRun>, Vec<String>), ReportEr
 fn mean_std(x: &[f64]) -> (f64, f64) {
     let n = x.len().max(1) as f64;
     let m = x.iter().sum::<f64>() / n;
-    (m, (x.iter().map(|v| (v - m).powi(2)).sum::<f64>() / n).sqrt())
+    (
+        m,
+        (x.iter().map(|v| (v - m).powi(2)).sum::<f64>() / n).sqrt(),
+    )
 }
 
 /// A method's row: its label and the runs (seeds) behind it.
@@ -122,7 +132,10 @@ pub fn write_report(out: &Path, runs: &[FinishedRun]) -> Result<String, ReportEr
     }
     let days = test.first().map_or(0, |r| r.summary.days);
     let mut md = String::new();
-    let _ = writeln!(md, "# Battery dispatch on RL-ADN's 34-node feeder: results\n");
+    let _ = writeln!(
+        md,
+        "# Battery dispatch on RL-ADN's 34-node feeder: results\n"
+    );
     let _ = writeln!(
         md,
         "{days} test days. Saving: Σ over the test days of ρ Δt (P⁰ − P) at the substation (€), mean ± std over seeds. \
@@ -136,11 +149,16 @@ pub fn write_report(out: &Path, runs: &[FinishedRun]) -> Result<String, ReportEr
     );
     let _ = writeln!(md, "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     for ((method, name), runs) in &groups {
-        let f = |g: fn(&RunSummary) -> f64| mean_std(&runs.iter().map(|s| g(s)).collect::<Vec<_>>());
+        let f =
+            |g: fn(&RunSummary) -> f64| mean_std(&runs.iter().map(|s| g(s)).collect::<Vec<_>>());
         let (saving, sd) = f(|s| s.saving_eur);
-        let share = oracle.map(|o| format!("{:.1} %", 100.0 * saving / o)).unwrap_or("–".into());
+        let share = oracle
+            .map(|o| format!("{:.1} %", 100.0 * saving / o))
+            .unwrap_or("–".into());
         let closed = match (method, oracle, mpc) {
-            (Method::Rdrl | Method::Brdrl, Some(o), Some(m)) => format!("{:.1} %", 100.0 * (saving - m) / (o - m)),
+            (Method::Rdrl | Method::Brdrl, Some(o), Some(m)) => {
+                format!("{:.1} %", 100.0 * (saving - m) / (o - m))
+            }
             (_, Some(o), _) => format!("{:.1} %", 100.0 * saving / o),
             _ => "–".into(),
         };
@@ -152,7 +170,11 @@ pub fn write_report(out: &Path, runs: &[FinishedRun]) -> Result<String, ReportEr
             .iter()
             .filter_map(|s| s.train_steps_per_s)
             .collect::<Vec<_>>();
-        let rate = if rate.is_empty() { "–".into() } else { format!("{:.0}", mean_std(&rate).0) };
+        let rate = if rate.is_empty() {
+            "–".into()
+        } else {
+            format!("{:.0}", mean_std(&rate).0)
+        };
         let _ = writeln!(
             md,
             "| {name} | {} | {saving:.1} ± {sd:.1} | {share} | {closed} | {pen:.2} | {vs:.1} | {vd:.1} | {mwh:.1} | {rate} |",
@@ -165,8 +187,14 @@ pub fn write_report(out: &Path, runs: &[FinishedRun]) -> Result<String, ReportEr
         .filter(|s| s.config.raw().eval == EvalSet::Validation)
         .collect();
     if !sweep.is_empty() {
-        let _ = writeln!(md, "\n## λ sweep (RDRL, seed 0, validation days: every tenth training day)\n");
-        let _ = writeln!(md, "| λ | training days | validation return | saving (€) | violation steps |");
+        let _ = writeln!(
+            md,
+            "\n## λ sweep (RDRL, seed 0, validation days: every tenth training day)\n"
+        );
+        let _ = writeln!(
+            md,
+            "| λ | training days | validation return | saving (€) | violation steps |"
+        );
         let _ = writeln!(md, "|---:|---:|---:|---:|---:|");
         for s in &sweep {
             let r = s.config.raw();
@@ -180,7 +208,9 @@ pub fn write_report(out: &Path, runs: &[FinishedRun]) -> Result<String, ReportEr
                 s.violation_steps
             );
         }
-        if let Some(best) = super::plan::best_lambda(&sweep.iter().map(|s| (*s).clone()).collect::<Vec<_>>()) {
+        if let Some(best) =
+            super::plan::best_lambda(&sweep.iter().map(|s| (*s).clone()).collect::<Vec<_>>())
+        {
             let _ = writeln!(md, "\nChosen: λ = {best}.");
         }
     }
@@ -205,7 +235,10 @@ pub fn write_report(out: &Path, runs: &[FinishedRun]) -> Result<String, ReportEr
         .enumerate()
         .map(|(k, (name, pts))| Line {
             name,
-            points: pts.into_iter().map(|(d, v)| (d as f64, mean_std(&v).0)).collect(),
+            points: pts
+                .into_iter()
+                .map(|(d, v)| (d as f64, mean_std(&v).0))
+                .collect(),
             color: Some(k + 2),
         })
         .collect();

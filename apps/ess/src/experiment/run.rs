@@ -51,7 +51,9 @@ pub enum RunError {
         message: String,
     },
     /// The folder holds another run, another code's checkpoint or a newer version's files.
-    #[error("{dir}: {reason}; it is left as it is: move it away or choose another output directory")]
+    #[error(
+        "{dir}: {reason}; it is left as it is: move it away or choose another output directory"
+    )]
     Conflict {
         /// The folder.
         dir: String,
@@ -243,7 +245,10 @@ pub fn run(cfg: &RunConfig, world: &World, ctx: &RunContext<'_>) -> Result<RunSu
         .chain(store::orphan_checkpoints(&dir))
     {
         store::remove_if_present(&stale)?;
-        (ctx.notice)(&format!("{name}: removed `{}`, left by an interrupted write", stale.display()));
+        (ctx.notice)(&format!(
+            "{name}: removed `{}`, left by an interrupted write",
+            stale.display()
+        ));
     }
     let code = code_identity();
     let mut required: Vec<&str> = REQUIRED.to_vec();
@@ -296,13 +301,19 @@ pub fn run(cfg: &RunConfig, world: &World, ctx: &RunContext<'_>) -> Result<RunSu
     )
     .map_err(|e| fail(e.to_string()))?;
     let mpc = || {
-        Mpc::new(&world.net, &world.fleet, Arc::clone(&world.series), Forecast::TrainingMean)
-            .map_err(|e| fail(e.to_string()))
+        Mpc::new(
+            &world.net,
+            &world.fleet,
+            Arc::clone(&world.series),
+            Forecast::TrainingMean,
+        )
+        .map_err(|e| fail(e.to_string()))
     };
     let mut files: Vec<&str> = REQUIRED.to_vec();
     let (rows, exactness, earlier_wall, rate) = match cfg.raw().method {
         Method::Oracle => {
-            let (rows, gaps) = run_oracle(world, &mut env, &days).map_err(|e| fail(e.to_string()))?;
+            let (rows, gaps) =
+                run_oracle(world, &mut env, &days).map_err(|e| fail(e.to_string()))?;
             (rows, Some(gaps), 0.0, None)
         }
         Method::Mpc => {
@@ -315,7 +326,16 @@ pub fn run(cfg: &RunConfig, world: &World, ctx: &RunContext<'_>) -> Result<RunSu
                 Method::Rdrl => LearnBase::Mpc(mpc()?),
                 _ => LearnBase::Stage(Box::new(first_stage(cfg, world, ctx, mpc()?)?)),
             };
-            let out = learn(cfg, &resolved, world, ctx, &dir, base, partial.map(|p| *p), &days)?;
+            let out = learn(
+                cfg,
+                &resolved,
+                world,
+                ctx,
+                &dir,
+                base,
+                partial.map(|p| *p),
+                &days,
+            )?;
             files.extend(["train.csv", "curve.csv", STAGE_FILE, "curve.svg"]);
             (out.rows, None, out.earlier_wall_s, Some(out.steps_per_s))
         }
@@ -361,7 +381,8 @@ fn run_oracle(
     let disp = dispatcher(&world.net, &world.fleet).map_err(|e| setup_err("oracle", e))?;
     let (mut rows, mut cone, mut v_gap) = (Vec::new(), 0.0f64, 0.0f64);
     for &d in days {
-        let plan = oracle_plan(&disp, &world.series, &world.fleet, d).map_err(|e| setup_err("oracle", e))?;
+        let plan = oracle_plan(&disp, &world.series, &world.fleet, d)
+            .map_err(|e| setup_err("oracle", e))?;
         cone = cone.max(plan.cone_gap_pu);
         let mut policy = PlanPolicy::new(&plan);
         let mut obs = env.start_day(d).map_err(|e| setup_err("oracle", e))?;
@@ -437,7 +458,9 @@ fn first_stage(
     ctx: &RunContext<'_>,
     mpc: Mpc,
 ) -> Result<Residual<Mpc, GaussianActor>, RunError> {
-    let first = cfg.first_stage().ok_or_else(|| setup_err(&cfg.name(), "no first stage"))?;
+    let first = cfg
+        .first_stage()
+        .ok_or_else(|| setup_err(&cfg.name(), "no first stage"))?;
     let key = resolve(&first, world).run_key;
     let dir = ctx.out_dir.join(first.name());
     let missing = || RunError::Missing {
@@ -493,7 +516,10 @@ fn learn(
         message,
     };
     let raw = cfg.raw();
-    let learning: &Learning = raw.learning.as_ref().ok_or_else(|| fail("no learning table".into()))?;
+    let learning: &Learning = raw
+        .learning
+        .as_ref()
+        .ok_or_else(|| fail("no learning table".into()))?;
     let space = world.fleet.action_space();
     let map = match raw.lambda {
         None => ResidualMap::full(space.clone()),
@@ -523,8 +549,13 @@ fn learn(
         seed: raw.seed,
         ..SacConfig::default()
     };
-    let mut sac = Sac::new(sac_cfg, env.observation_dim(), space.dim(), env.reward_spec().clone())
-        .map_err(|e| fail(e.to_string()))?;
+    let mut sac = Sac::new(
+        sac_cfg,
+        env.observation_dim(),
+        space.dim(),
+        env.reward_spec().clone(),
+    )
+    .map_err(|e| fail(e.to_string()))?;
     let total = learning.days * SLOTS as u64;
     let train_cfg = TrainConfig {
         total_steps: total,
@@ -535,13 +566,18 @@ fn learn(
     };
     let mut rows = LearnRows::default();
     let mut eval_base = base.clone();
-    let mut trainer =
-        Trainer::new(&mut env, &mut base, &mut sac, &map, &train_cfg).map_err(|e| fail(e.to_string()))?;
+    let mut trainer = Trainer::new(&mut env, &mut base, &mut sac, &map, &train_cfg)
+        .map_err(|e| fail(e.to_string()))?;
     if let Some(p) = partial {
         let ckpt = Checkpoint::from_bytes(&p.state).map_err(|e| fail(e.to_string()))?;
-        trainer.load_state(&ckpt).map_err(|e| fail(format!("resuming: {e}")))?;
+        trainer
+            .load_state(&ckpt)
+            .map_err(|e| fail(format!("resuming: {e}")))?;
         rows = serde_json::from_slice(&p.rows).map_err(|e| fail(format!("resuming: {e}")))?;
-        (ctx.notice)(&format!("{name}: resumed after {} training days", rows.train.len()));
+        (ctx.notice)(&format!(
+            "{name}: resumed after {} training days",
+            rows.train.len()
+        ));
     }
     let started = Instant::now();
     let steps_before = trainer.steps_done();
@@ -566,16 +602,21 @@ fn learn(
             voltage_penalty: ep.returns[1],
         });
         if day % learning.eval_every_days == 0 && day < learning.days {
-            let r = evaluate(&trainer, &mut eval_env, &eval_base).map_err(|e| fail(e.to_string()))?;
+            let r =
+                evaluate(&trainer, &mut eval_env, &eval_base).map_err(|e| fail(e.to_string()))?;
             rows.curve.push(curve_point(day, &r));
         }
-        let rate = (trainer.steps_done() - steps_before) as f64 / started.elapsed().as_secs_f64().max(1e-9);
+        let rate = (trainer.steps_done() - steps_before) as f64
+            / started.elapsed().as_secs_f64().max(1e-9);
         (ctx.progress)(&name, day, learning.days, rate);
         if !trainer.is_finished() && last_ckpt.elapsed().as_secs_f64() >= ctx.checkpoint_every_s {
             let mut ckpt = Checkpoint::default();
-            trainer.save_state(&mut ckpt).map_err(|e| fail(e.to_string()))?;
+            trainer
+                .save_state(&mut ckpt)
+                .map_err(|e| fail(e.to_string()))?;
             let wall = rows.wall_s + started.elapsed().as_secs_f64();
-            ckpt.set_meta(WALL_META, &wall).map_err(|e| fail(e.to_string()))?;
+            ckpt.set_meta(WALL_META, &wall)
+                .map_err(|e| fail(e.to_string()))?;
             let state = ckpt.to_bytes().map_err(|e| fail(e.to_string()))?;
             let saved = LearnRows {
                 train: rows.train.clone(),
@@ -583,13 +624,21 @@ fn learn(
                 wall_s: wall,
             };
             let bytes = serde_json::to_vec(&saved).map_err(|e| fail(e.to_string()))?;
-            store::write_partial(dir, &resolved.run_key, &code_identity(), trainer.steps_done(), &state, &bytes)?;
+            store::write_partial(
+                dir,
+                &resolved.run_key,
+                &code_identity(),
+                trainer.steps_done(),
+                &state,
+                &bytes,
+            )?;
             last_ckpt = Instant::now();
         }
     }
     let steps_per_s =
         (trainer.steps_done() - steps_before) as f64 / started.elapsed().as_secs_f64().max(1e-9);
-    let final_rows = evaluate(&trainer, &mut eval_env, &eval_base).map_err(|e| fail(e.to_string()))?;
+    let final_rows =
+        evaluate(&trainer, &mut eval_env, &eval_base).map_err(|e| fail(e.to_string()))?;
     rows.curve.push(curve_point(learning.days, &final_rows));
     let stage = trainer
         .learner()
@@ -630,7 +679,10 @@ fn plot_curve(dir: &Path, name: &str, rows: &LearnRows) -> Result<(), runs::plot
             let n = c.len() as f64;
             (
                 c.last().map_or(0.0, |d| d.day as f64),
-                c.iter().map(|d| d.saving_eur + d.voltage_penalty).sum::<f64>() / n,
+                c.iter()
+                    .map(|d| d.saving_eur + d.voltage_penalty)
+                    .sum::<f64>()
+                    / n,
             )
         })
         .collect();

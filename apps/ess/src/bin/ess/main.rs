@@ -78,6 +78,9 @@ struct TrainArgs {
     /// Training days.
     #[arg(long, default_value_t = 1000)]
     days: u64,
+    /// BRDRL: training days of its first (RDRL) stage, when they differ from --days.
+    #[arg(long)]
+    first_days: Option<u64>,
     /// Width of the hidden layers.
     #[arg(long, default_value_t = 64)]
     hidden: usize,
@@ -117,7 +120,9 @@ fn progress_printer() -> impl Fn(&str, u64, u64, f64) + Sync {
     let last: Mutex<HashMap<String, Instant>> = Mutex::new(HashMap::new());
     move |name, day, of, rate| {
         let mut last = last.lock().unwrap_or_else(|e| e.into_inner());
-        let due = last.get(name).is_none_or(|t| t.elapsed().as_secs_f64() >= 10.0);
+        let due = last
+            .get(name)
+            .is_none_or(|t| t.elapsed().as_secs_f64() >= 10.0);
         if due || day == of {
             last.insert(name.to_string(), Instant::now());
             let eta = (of - day) as f64 * 96.0 / rate.max(1e-9);
@@ -156,13 +161,18 @@ fn train(args: TrainArgs) -> Result<()> {
         seed: args.seed,
         lambda: args.lambda,
         first_lambda: args.first_lambda,
+        first_days: args.first_days,
         learning: method.learns().then(|| Learning {
             days: args.days,
             hidden: args.hidden,
             learning_starts_days: args.learning_starts_days,
             eval_every_days: args.eval_every_days,
         }),
-        eval: if args.validation { EvalSet::Validation } else { EvalSet::Test },
+        eval: if args.validation {
+            EvalSet::Validation
+        } else {
+            EvalSet::Test
+        },
         eval_limit: args.eval_limit,
     })
     .map_err(anyhow::Error::msg)
@@ -173,7 +183,13 @@ fn train(args: TrainArgs) -> Result<()> {
     let s = run(&cfg, &world, &context(&args.run, &progress, &notice))?;
     println!(
         "{}: {} days, saving {:.2} €, penalty {:.3}, {} violation steps, {:.2} MWh moved ({:.0} s)",
-        s.name, s.days, s.saving_eur, s.voltage_penalty, s.violation_steps, s.energy_moved_mwh, s.wall_s
+        s.name,
+        s.days,
+        s.saving_eur,
+        s.voltage_penalty,
+        s.violation_steps,
+        s.energy_moved_mwh,
+        s.wall_s
     );
     Ok(())
 }
@@ -182,11 +198,30 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
     let preset = Preset::named(&args.preset).map_err(anyhow::Error::msg)?;
     let repro = Reproduction::new(&preset).map_err(anyhow::Error::msg)?;
     if args.plan {
-        println!("preset `{}`: {} runs into {}", preset.name, repro.tasks.len(), args.run.store.out.display());
+        println!(
+            "preset `{}`: {} runs into {}",
+            preset.name,
+            repro.tasks.len(),
+            args.run.store.out.display()
+        );
         for t in &repro.tasks {
-            let state = if args.run.store.out.join(&t.label).join("manifest.json").exists() {
+            let state = if args
+                .run
+                .store
+                .out
+                .join(&t.label)
+                .join("manifest.json")
+                .exists()
+            {
                 "finished"
-            } else if args.run.store.out.join(&t.label).join("checkpoint.json").exists() {
+            } else if args
+                .run
+                .store
+                .out
+                .join(&t.label)
+                .join("checkpoint.json")
+                .exists()
+            {
                 "partial"
             } else {
                 "to run"
@@ -194,7 +229,14 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
             let deps = if t.deps.is_empty() {
                 String::new()
             } else {
-                format!(" (after {})", t.deps.iter().map(|d| repro.tasks[*d].label.as_str()).collect::<Vec<_>>().join(", "))
+                format!(
+                    " (after {})",
+                    t.deps
+                        .iter()
+                        .map(|d| repro.tasks[*d].label.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                )
             };
             println!("  {:<32} {state}{deps}", t.label);
         }
@@ -205,7 +247,11 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
     let notice = |m: &str| eprintln!("{m}");
     let started = Instant::now();
     let done = repro.execute(&world, &context(&args.run, &progress, &notice), args.jobs)?;
-    eprintln!("{} runs finished in {:.0} s", done.len(), started.elapsed().as_secs_f64());
+    eprintln!(
+        "{} runs finished in {:.0} s",
+        done.len(),
+        started.elapsed().as_secs_f64()
+    );
     report(args.run.store)
 }
 
