@@ -9,7 +9,8 @@
 //!
 //! The lexer and the expression evaluator are [`super::expr`]; this module reads the
 //! statements and the matrices (`Reader`); `rows` turns matrix rows into validated
-//! bus, generator and branch rows.
+//! bus, generator and branch rows; `error` holds the error and its kinds, `names`
+//! MATPOWER's column-name constants.
 
 use std::collections::HashMap;
 
@@ -18,176 +19,12 @@ use thiserror::Error;
 use super::expr::{self, ExprError, Parser, Tok};
 use super::{BranchRow, BusRow, BusType, Case, GenRow};
 
+mod error;
+mod names;
 mod rows;
 
-/// A MATPOWER file could not be read; carries the file, the 1-based line and what is wrong.
-#[derive(Debug, Clone, PartialEq, Error)]
-#[error("{file}{}: {kind}", line.map(|l| format!(":{l}")).unwrap_or_default())]
-pub struct ParseError {
-    /// The file (or `<embedded>/NAME.m`).
-    pub file: String,
-    /// 1-based line of the offending text, when the problem has one.
-    pub line: Option<usize>,
-    /// What is wrong.
-    pub kind: ParseErrorKind,
-}
-
-/// The kinds of [`ParseError`].
-#[derive(Debug, Clone, PartialEq, Error)]
-pub enum ParseErrorKind {
-    /// A statement that is none of the recognised forms.
-    #[error("unrecognised statement `{0}` (understood: mpc.version, the bus/gen/branch/gencost matrices, idx_bus/idx_gen/idx_brch/define_constants, and assignments `name = …`, `mpc.baseMVA = …`, `mpc.TABLE(:, cols) = …` of element-wise arithmetic on scalars and columns)")]
-    UnrecognisedStatement(String),
-    /// A matrix block opened on this line never closes with `]`.
-    #[error("matrix `mpc.{0}` opened here is never closed with `]`")]
-    UnclosedMatrix(String),
-    /// A matrix row has the wrong number of columns.
-    #[error("row of `mpc.{field}` has {found} columns, expected {expected}")]
-    ColumnCount {
-        /// The matrix.
-        field: String,
-        /// Columns required (the minimum, or the width of the block's first row).
-        expected: usize,
-        /// Columns found.
-        found: usize,
-    },
-    /// A token inside a matrix is not a number.
-    #[error("`{token}` in `mpc.{field}` is not a number")]
-    BadNumber {
-        /// The matrix.
-        field: String,
-        /// The offending token.
-        token: String,
-    },
-    /// A cell holds a value its column does not allow.
-    #[error("`mpc.{field}` column {column} ({name}) has invalid value {value:?}: {rule}")]
-    BadValue {
-        /// The matrix.
-        field: String,
-        /// 1-based column.
-        column: usize,
-        /// Column name.
-        name: &'static str,
-        /// The value.
-        value: f64,
-        /// What the column allows.
-        rule: &'static str,
-    },
-    /// A scalar field holds a value it does not allow.
-    #[error("`mpc.{field} = {value:?}` is invalid: {rule}")]
-    BadScalar {
-        /// The field.
-        field: &'static str,
-        /// The value.
-        value: f64,
-        /// What the field allows.
-        rule: &'static str,
-    },
-    /// A recognised statement that cannot be executed (sizes, indices, non-finite results).
-    #[error("cannot execute `{text}`: {reason}")]
-    Statement {
-        /// The statement.
-        text: String,
-        /// Why.
-        reason: String,
-    },
-    /// A required matrix is present but has no rows.
-    #[error("`mpc.{0}` is empty (a case needs at least one row)")]
-    Empty(&'static str),
-    /// Text after the closing `]` of a matrix.
-    #[error("unexpected text `{0}` after the closing `]`")]
-    TrailingText(String),
-    /// A required field is absent.
-    #[error("missing `mpc.{0}`")]
-    Missing(&'static str),
-    /// A field is assigned twice.
-    #[error("`mpc.{0}` is defined twice")]
-    Duplicate(String),
-    /// `mpc.version` other than `'2'`.
-    #[error("unsupported case format version `{0}` (only '2')")]
-    BadVersion(String),
-    /// A conversion statement uses a variable or matrix not defined before it.
-    #[error("`{0}` is used before it is defined")]
-    Undefined(String),
-    /// A bus number appears in two rows.
-    #[error("bus number {number} is defined twice (first on line {first_line})")]
-    DuplicateBus {
-        /// The bus number.
-        number: usize,
-        /// Line of its first definition.
-        first_line: usize,
-    },
-    /// A generator or branch names a bus that `mpc.bus` does not define.
-    #[error("`mpc.{field}` refers to bus {number}, which `mpc.bus` does not define")]
-    DanglingBus {
-        /// The matrix that refers to it.
-        field: &'static str,
-        /// The missing bus number.
-        number: usize,
-    },
-    /// No bus has type 3 (reference).
-    #[error("no slack bus: no row of `mpc.bus` has type 3")]
-    NoSlack,
-}
-
-/// MATPOWER's `idx_bus` output names, in order (1-based column constants for the first 13).
-const IDX_BUS: [&str; 21] = [
-    "PQ", "PV", "REF", "NONE", "BUS_I", "BUS_TYPE", "PD", "QD", "GS", "BS", "BUS_AREA", "VM", "VA",
-    "BASE_KV", "ZONE", "VMAX", "VMIN", "LAM_P", "LAM_Q", "MU_VMAX", "MU_VMIN",
-];
-/// MATPOWER's `idx_brch` output names, in order.
-const IDX_BRCH: [&str; 21] = [
-    "F_BUS",
-    "T_BUS",
-    "BR_R",
-    "BR_X",
-    "BR_B",
-    "RATE_A",
-    "RATE_B",
-    "RATE_C",
-    "TAP",
-    "SHIFT",
-    "BR_STATUS",
-    "PF",
-    "QF",
-    "PT",
-    "QT",
-    "MU_SF",
-    "MU_ST",
-    "ANGMIN",
-    "ANGMAX",
-    "MU_ANGMIN",
-    "MU_ANGMAX",
-];
-
-/// MATPOWER's `idx_gen` output names, in order.
-const IDX_GEN: [&str; 25] = [
-    "GEN_BUS",
-    "PG",
-    "QG",
-    "QMAX",
-    "QMIN",
-    "VG",
-    "MBASE",
-    "GEN_STATUS",
-    "PMAX",
-    "PMIN",
-    "PC1",
-    "PC2",
-    "QC1MIN",
-    "QC1MAX",
-    "QC2MIN",
-    "QC2MAX",
-    "RAMP_AGC",
-    "RAMP_10",
-    "RAMP_30",
-    "RAMP_Q",
-    "APF",
-    "MU_PMAX",
-    "MU_PMIN",
-    "MU_QMAX",
-    "MU_QMIN",
-];
+pub use error::{ParseError, ParseErrorKind};
+use names::{idx_value, IDX_BRCH, IDX_BUS, IDX_GEN};
 
 /// Largest magnitude of a bus load, shunt or generator output, in multiples of
 /// `baseMVA`: beyond it a power flow cannot mean anything (1e4 p.u. is 100 GW on a
@@ -673,20 +510,5 @@ impl Reader {
             Some(m) => Err(self.err(Some(m.open_line), ParseErrorKind::Empty(field))),
             None => Err(self.err(None, ParseErrorKind::Missing(field))),
         }
-    }
-}
-
-/// The value MATPOWER's `idx_bus`/`idx_brch` gives the `col`-th output: bus types for the
-/// first four outputs of `idx_bus` (PQ=1, PV=2, REF=3, NONE=4), 1-based column numbers
-/// for the rest.
-fn idx_value(canon: &[&str], col: usize) -> f64 {
-    if canon[0] == "PQ" {
-        if col < 4 {
-            (col + 1) as f64
-        } else {
-            (col - 3) as f64
-        }
-    } else {
-        (col + 1) as f64
     }
 }
