@@ -3,6 +3,7 @@
 mod bad_input;
 mod env;
 mod golden;
+mod keys;
 mod profile;
 mod report_input;
 mod runner;

@@ -21,6 +21,6 @@ pub use progress::{StepCount, StepKind, Steps};
 pub use provenance::Provenance;
 pub use report::{write_report, ReportFiles};
 pub use run::{
-    code_identity, run, run_state, run_state_with, seal_finished, stage_state, RunContext,
-    RunError, RunState, RunSummary, Wall, CHECKPOINT_FILE, STAGE_FILE,
+    code_identity, run, run_key, run_state, run_state_with, seal_finished, stage_state, RunContext,
+    RunError, RunState, RunSummary, Sealed, Wall, CHECKPOINT_FILE, STAGE_FILE,
 };

@@ -8,7 +8,7 @@ use std::time::Instant;
 use anyhow::{bail, Result};
 use vvc::experiment::{
     execute, finished_in, parse_shard, plan, seconds_left, seconds_on_jobs, shard, units,
-    write_report, GridSpec, Preset, RunState, StepCount, Unit,
+    write_report, GridSpec, Preset, RunState, Sealed, StepCount, Unit,
 };
 
 use crate::progress::{hms, Progress};
@@ -296,19 +296,21 @@ pub fn report_cmd(args: &ReportArgs) -> Result<()> {
 /// Arguments of `vvc seal`.
 #[derive(clap::Args)]
 pub struct SealArgs {
-    /// A directory of runs written by a vvc before manifests (e.g. results/paper).
+    /// A directory of runs written by an earlier vvc (e.g. results/paper): before
+    /// manifests, or under the run keys of the keying before today's.
     dir: PathBuf,
 }
 
-/// Runs `vvc seal`: writes the manifest of every finished run of an earlier store in `dir`
-/// (from its own `config.toml`, checked to give today's run key), recomputing nothing.
+/// Runs `vvc seal`: brings every finished run of an earlier store in `dir` up to today's
+/// (from its own `config.toml`): writes the manifest of a run before manifests, moves a
+/// run under the previous keying's run key to today's; recomputes no number.
 pub fn seal_cmd(args: &SealArgs) -> Result<()> {
     let mut folders: Vec<PathBuf> = std::fs::read_dir(&args.dir)?
         .filter_map(|e| Some(e.ok()?.path()))
         .filter(|p| p.join("summary.json").is_file())
         .collect();
     folders.sort();
-    let (mut sealed, mut already) = (0, 0);
+    let (mut sealed, mut rekeyed, mut already) = (0, 0, 0);
     for dir in folders {
         let path = dir.join("config.toml");
         let text = std::fs::read_to_string(&path)
@@ -322,14 +324,14 @@ pub fn seal_cmd(args: &SealArgs) -> Result<()> {
                 cfg.name()
             );
         }
-        if vvc::experiment::seal_finished(&cfg, &args.dir)? {
-            sealed += 1;
-        } else {
-            already += 1;
+        match vvc::experiment::seal_finished(&cfg, &args.dir)? {
+            Sealed::Sealed => sealed += 1,
+            Sealed::Rekeyed => rekeyed += 1,
+            Sealed::Current => already += 1,
         }
     }
     outln!(
-        "{sealed} runs sealed, {already} were sealed before, in {}",
+        "{sealed} runs sealed, {rekeyed} moved to today's run keys, {already} were current, in {}",
         args.dir.display()
     )?;
     Ok(())

@@ -7,12 +7,12 @@ use super::*;
 /// rate (OPF solve plus AC evaluation per step), which a cached table does not show in
 /// the run's wall time.
 pub(super) fn model_based_rows(
-    setup: &Setup,
+    resolved: &ResolvedRun,
     ctx: &RunContext<'_>,
 ) -> Result<(Vec<StepRow>, Rates), RunError> {
-    let cfg = &setup.resolved;
+    let cfg = &resolved.cfg;
     let started = Instant::now();
-    let table = action_table(setup, cfg.method, ctx)?;
+    let table = action_table(resolved, ctx)?;
     (ctx.progress)(Steps::Done {
         kind: StepKind::Plain,
         n: table.rows.len() as u64,
@@ -42,16 +42,16 @@ pub(super) fn model_based_rows(
 /// voltages the previous one left), so it is played through the environment; the
 /// deterministic action is both the training and the test action.
 pub(super) fn droop_rows(
-    setup: &Setup,
+    resolved: &ResolvedRun,
     ctx: &RunContext<'_>,
 ) -> Result<(Vec<StepRow>, Rates), RunError> {
-    let cfg = &setup.resolved;
+    let cfg = &resolved.cfg;
     let setup_err = |message: String| RunError::Setup {
-        run: cfg.name(),
+        run: resolved.name.clone(),
         message,
     };
-    let mut env = new_env(setup).map_err(setup_err)?;
-    let mut base = droop_base(setup).map_err(setup_err)?;
+    let mut env = new_env(resolved).map_err(setup_err)?;
+    let mut base = droop_base(resolved).map_err(setup_err)?;
     let started = Instant::now();
     let steps = cfg.train.total_steps as usize;
     let mut rows = Vec::with_capacity(steps);
@@ -93,13 +93,13 @@ pub(super) fn droop_rows(
 }
 
 /// The environment of a run.
-pub(super) fn new_env(setup: &Setup) -> Result<VvcEnv, String> {
-    let cfg = &setup.resolved;
+pub(super) fn new_env(resolved: &ResolvedRun) -> Result<VvcEnv, String> {
+    let cfg = &resolved.cfg;
     VvcEnv::new(
-        &setup.net,
-        &setup.devices,
+        &resolved.net,
+        &resolved.devices,
         &cfg.opf,
-        Arc::clone(&setup.profile),
+        Arc::clone(&resolved.profile),
         &cfg.env,
         cfg.seed,
     )
@@ -107,7 +107,7 @@ pub(super) fn new_env(setup: &Setup) -> Result<VvcEnv, String> {
 }
 
 /// The droop base of a run (its resolved curve).
-pub(super) fn droop_base(setup: &Setup) -> Result<DroopBase, String> {
-    let curve = setup.resolved.droop.unwrap_or_default();
-    DroopBase::new(curve, setup.net.n_bus(), &setup.devices)
+pub(super) fn droop_base(resolved: &ResolvedRun) -> Result<DroopBase, String> {
+    let curve = resolved.cfg.droop.unwrap_or_default();
+    DroopBase::new(curve, resolved.net.n_bus(), &resolved.devices)
 }

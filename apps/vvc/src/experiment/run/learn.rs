@@ -109,18 +109,18 @@ impl Recorder {
 }
 
 pub(super) fn learning_rows(
-    setup: &Setup,
+    resolved: &ResolvedRun,
     ctx: &RunContext<'_>,
     dir: &Path,
     resume: Option<Resume>,
 ) -> Result<(Vec<StepRow>, Rates), RunError> {
-    let cfg = &setup.resolved;
-    let name = cfg.name();
+    let cfg = &resolved.cfg;
+    let name = resolved.name.clone();
     let setup_err = |message: String| RunError::Setup {
         run: name.clone(),
         message,
     };
-    let mut env = new_env(setup).map_err(setup_err)?;
+    let mut env = new_env(resolved).map_err(setup_err)?;
     let space = env.action_space().clone();
     let mut recorder = Recorder {
         rows: Vec::with_capacity(cfg.train.total_steps as usize),
@@ -132,18 +132,18 @@ pub(super) fn learning_rows(
     let residual_base = |kind: BaseKind| -> Result<LearningBase, RunError> {
         Ok(match kind {
             BaseKind::Ambo => {
-                let table = action_table(setup, Method::Ambo, ctx)?;
-                let policy = ModelBasedPolicy::ambo(&setup.net, &setup.devices, &cfg.opf)
+                let table = action_table(resolved, ctx)?;
+                let policy = ModelBasedPolicy::ambo(&resolved.net, &resolved.devices, &cfg.opf)
                     .map_err(|e| setup_err(e.to_string()))?;
                 LearningBase::Ambo(Box::new(ModelBase::new(policy, Some(table))))
             }
-            BaseKind::Droop => LearningBase::Droop(droop_base(setup).map_err(setup_err)?),
+            BaseKind::Droop => LearningBase::Droop(droop_base(resolved).map_err(setup_err)?),
         })
     };
     let lambda =
         |l: f64| ResidualMap::new(space.clone(), l as f32).map_err(|e| setup_err(e.to_string()));
     let stage = StageRun {
-        setup,
+        resolved,
         ctx,
         dir,
         resume,
@@ -159,12 +159,15 @@ pub(super) fn learning_rows(
             let actor = stage.train(&mut env, &mut base, map.clone(), &mut recorder)?;
             let trained = Residual::new(base, actor, map).map_err(|e| setup_err(e.to_string()))?;
             trained
-                .save(dir.join("stage.safetensors"))
+                .save(dir.join(STAGE_FILE))
                 .map_err(|e| setup_err(e.to_string()))?;
         }
         Method::Brdrl { lambda2, base, .. } => {
-            let first = cfg.first_stage().expect("a boost has a first stage");
-            let path = ctx.out_dir.join(first.name()).join("stage.safetensors");
+            let first = resolved
+                .first_stage
+                .as_ref()
+                .ok_or_else(|| setup_err("a boost without a first stage".into()))?;
+            let path = ctx.out_dir.join(&first.name).join(STAGE_FILE);
             let mut base: Residual<LearningBase, GaussianActor> =
                 Residual::load(residual_base(base)?, &path)
                     .map_err(|e| setup_err(format!("{}: {e}", path.display())))?;
@@ -181,7 +184,7 @@ pub(super) fn learning_rows(
             stage.train(&mut env, &mut base, lambda(lambda2)?, &mut recorder)?;
         }
         Method::Mbo | Method::Ambo | Method::Droop => {
-            unreachable!("model-based and droop runs do not train")
+            return Err(setup_err(format!("{} does not learn", cfg.method)))
         }
     }
     let rates = Rates {
@@ -195,7 +198,7 @@ pub(super) fn learning_rows(
 /// One residual stage trained with a fresh two-critic SAC, checkpointed at day
 /// boundaries and resumed from `resume`.
 pub(super) struct StageRun<'a> {
-    setup: &'a Setup,
+    resolved: &'a ResolvedRun,
     ctx: &'a RunContext<'a>,
     dir: &'a Path,
     resume: Option<Resume>,
@@ -210,8 +213,8 @@ impl StageRun<'_> {
         map: ResidualMap,
         recorder: &mut Recorder,
     ) -> Result<GaussianActor, RunError> {
-        let cfg = &self.setup.resolved;
-        let name = cfg.name();
+        let cfg = &self.resolved.cfg;
+        let name = self.resolved.name.clone();
         let train_err = |source: TrainError| RunError::Train {
             run: name.clone(),
             source,
@@ -289,7 +292,7 @@ impl StageRun<'_> {
             {
                 let mut ckpt = Checkpoint::default();
                 trainer.save_state(&mut ckpt).map_err(ckpt_err)?;
-                ckpt.set_meta("run.key", &self.setup.provenance.run_key)
+                ckpt.set_meta("run.key", &self.resolved.provenance.run_key)
                     .map_err(ckpt_err)?;
                 if let Some(earlier) = recorder.earlier_wall_s {
                     let wall = earlier + recorder.started.elapsed().as_secs_f64();
@@ -302,7 +305,7 @@ impl StageRun<'_> {
                 let state = ckpt.to_bytes().map_err(ckpt_err)?;
                 store::write_partial(
                     self.dir,
-                    &self.setup.provenance.run_key,
+                    self.resolved.key(),
                     &code_identity(),
                     trainer.steps_done(),
                     &state,

@@ -10,8 +10,9 @@
 //! holds an exclusive lock (`<out>/.locks/<name>.lock`) while it works, so any number of
 //! processes may share one output folder.
 //!
-//! The route of a run: [`prepare`] resolves the configuration and its key, the store
-//! says where it stands ([`stored`]), an executor computes its rows ([`baseline`],
+//! The route of a run: [`resolve`] resolves the configuration once into one value
+//! (name, key — made in [`key`] —, first stage, table, loaded inputs), the store says
+//! where it stands ([`stored`]), an executor computes its rows ([`baseline`],
 //! [`learn`]), and [`record`] writes what it recorded.
 
 use std::path::Path;
@@ -42,8 +43,10 @@ use crate::opf::{paper_rx_scale, ModelBasedPolicy, PolicyModel};
 use crate::profile::{Profile, ScenarioConfig, STEPS_PER_DAY};
 
 mod baseline;
+mod key;
 mod learn;
 mod record;
+mod resolve;
 mod stored;
 
 use baseline::*;
@@ -51,6 +54,7 @@ use learn::*;
 pub use learn::{buffer_bytes, check_buffer_fits, machine_memory_bytes};
 use record::*;
 pub use record::{day_rows, DayRow, RunSummary, StepRow, Wall, FINAL_DAYS};
+use resolve::*;
 use stored::*;
 pub use stored::{
     code_identity, run_state, run_state_with, stage_state, RunState, CHECKPOINT_FILE,
@@ -131,57 +135,32 @@ impl<'a> RunContext<'a> {
     }
 }
 
-/// The loaded pieces every method needs, and the configuration they resolve.
-struct Setup {
-    net: Network,
-    devices: DeviceSet,
-    profile: Arc<Profile>,
-    /// The configuration as it runs: every default filled in, derived fields set.
-    resolved: RunConfig,
-    provenance: Provenance,
+/// The run key of `cfg` (see [`key`]: the hash of what its numbers depend on).
+pub fn run_key(cfg: &RunConfig) -> Result<String, RunError> {
+    Ok(resolve(cfg)?.provenance.run_key)
 }
 
-/// Validates `cfg` and loads what it runs on.
-fn prepare(cfg: &RunConfig) -> Result<Setup, RunError> {
-    let name = cfg.name();
-    if name.len() > MAX_NAME_BYTES {
-        return Err(RunError::Config {
-            run: format!("{}…", runs::hash::short(&name, 40)),
-            message: format!(
-                "the run name is {} bytes, more than the {MAX_NAME_BYTES} a folder and lock file name may hold: write λ with fewer digits",
-                name.len()
-            ),
-        });
-    }
-    cfg.validate().map_err(|message| RunError::Config {
-        run: name.clone(),
-        message,
-    })?;
-    load_setup(cfg).map_err(|message| RunError::Setup { run: name, message })
-}
-
-/// Runs `cfg` (or returns its stored summary if it already finished).
+/// Runs `cfg` (or returns its stored summary if it already finished): resolve (its key
+/// with it) → store → execute → record.
 pub fn run(cfg: &RunConfig, ctx: &RunContext<'_>) -> Result<RunSummary, RunError> {
-    let setup = prepare(cfg)?;
-    let name = cfg.name();
-    let dir = ctx.out_dir.join(&name);
-    let lock = ctx.out_dir.join(".locks").join(format!("{name}.lock"));
-    run_in(&setup, ctx, &dir, &lock)
+    let resolved = resolve(cfg)?;
+    let dir = ctx.out_dir.join(&resolved.name);
+    let lock = ctx
+        .out_dir
+        .join(".locks")
+        .join(format!("{}.lock", resolved.name));
+    run_in(&resolved, ctx, &dir, &lock)
 }
 
-/// Runs `setup` in the run folder `dir` under the lock `lock`.
+/// Runs `resolved` in the run folder `dir` under the lock `lock`.
 fn run_in(
-    setup: &Setup,
+    resolved: &ResolvedRun,
     ctx: &RunContext<'_>,
     dir: &Path,
     lock: &Path,
 ) -> Result<RunSummary, RunError> {
-    let cfg = &setup.resolved;
-    let name = cfg.name();
-    let config_err = |message: String| RunError::Config {
-        run: name.clone(),
-        message,
-    };
+    let cfg = &resolved.cfg;
+    let name = &resolved.name;
     let _lock = FileLock::acquire_telling(lock, &|m| (ctx.notice)(&format!("{name}: {m}")))?;
     // Under the lock no write of this run is in flight: what an interrupted one left is
     // garbage of the store's own (a temporary file, a checkpoint its record never named).
@@ -195,14 +174,15 @@ fn run_in(
             stale.display()
         ));
     }
-    let resume = match inspect_run(setup, dir, ctx.allow_other_code)? {
+    // Store: where the run stands.
+    let resume = match inspect_run(resolved, dir, ctx.allow_other_code)? {
         Stored::Finished(done) => {
             // A finished boost skips its first stage: its steps are done too.
             (ctx.progress)(Steps::Earlier(cfg.steps()));
             return Ok(*done);
         }
         Stored::Unsealed(done) => {
-            store::seal(dir, &setup.provenance.run_key, None, &RUN_FILES)?;
+            store::seal(dir, resolved.key(), None, &RUN_FILES)?;
             (ctx.notice)(&format!(
                 "{name}: sealed the finished run of an earlier vvc (wrote its manifest.json)"
             ));
@@ -227,30 +207,31 @@ fn run_in(
         Stored::ToDo => None,
     };
     // A first stage is a run of its own, resumable and reusable by other boosts.
-    if let Some(first) = cfg.first_stage() {
-        ensure_stage(&first, ctx)?;
+    if let Some(first) = &resolved.first_stage {
+        ensure_stage(first, ctx)?;
     }
-    let config_text = toml::to_string_pretty(&cfg).map_err(|e| config_err(e.to_string()))?;
+    let config_text = toml::to_string_pretty(&cfg).map_err(|e| RunError::Config {
+        run: name.clone(),
+        message: e.to_string(),
+    })?;
     write_atomic(&dir.join("config.toml"), config_text.as_bytes())?;
-
+    // Execute.
     let started = Instant::now();
     let (rows, rates) = match cfg.method {
-        Method::Mbo | Method::Ambo => model_based_rows(setup, ctx)?,
-        Method::Droop => droop_rows(setup, ctx)?,
-        _ => learning_rows(setup, ctx, dir, resume)?,
+        Method::Mbo | Method::Ambo => model_based_rows(resolved, ctx)?,
+        Method::Droop => droop_rows(resolved, ctx)?,
+        Method::Drl | Method::Rdrl { .. } | Method::Brdrl { .. } => {
+            learning_rows(resolved, ctx, dir, resume)?
+        }
     };
-    let wall_s = started.elapsed().as_secs_f64();
-    let days = day_rows(&rows);
-    write_csv(&dir.join("steps.csv"), &rows)?;
-    write_csv(&dir.join("days.csv"), &days)?;
-    plot_run(dir, &name, &days)?;
-    let summary = summarise(setup, &rows, &days, wall_s, &rates);
-    write_json(&dir.join("summary.json"), &summary)?;
-    let code = code_identity();
-    store::seal(dir, &setup.provenance.run_key, Some(&code), &RUN_FILES)?;
-    // The finished result supersedes the run's checkpoint (the store's own files).
-    store::remove_partial(dir, &setup.provenance.run_key)?;
-    store::remove_if_present(&dir.join(CHECKPOINT_FILE))?;
+    // Record.
+    let summary = record_finished(
+        resolved,
+        dir,
+        &rows,
+        started.elapsed().as_secs_f64(),
+        &rates,
+    )?;
     (ctx.notice)(&format!(
         "computed {name}: {} steps in {:.1} s, results in `{}`",
         summary.steps,
@@ -260,45 +241,129 @@ fn run_in(
     Ok(summary)
 }
 
-/// Seals the finished run of `cfg` in `out_dir` if it comes from a store before manifests
-/// (a `summary.json` of today's run key and no `manifest.json`): writes its manifest over
-/// the files present, under the run's lock, recomputing and changing nothing. Returns
-/// whether it sealed; a run that is not finished with today's key is left alone and its
-/// state returned as the error's message.
-pub fn seal_finished(cfg: &RunConfig, out_dir: &Path) -> Result<bool, RunError> {
-    let setup = prepare(cfg)?;
-    let name = cfg.name();
-    let dir = out_dir.join(&name);
+/// What `vvc seal` did with a finished run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Sealed {
+    /// Sealed and keyed as today's code keys it: nothing to do.
+    Current,
+    /// From a store before manifests: its manifest written.
+    Sealed,
+    /// Stored under the run key of the keying before today's (which keyed settings the
+    /// run does not read): moved to today's key, its numbers untouched.
+    Rekeyed,
+}
+
+/// Brings the finished run of `cfg` in `out_dir` up to today's store, recomputing and
+/// changing no number, under the run's lock: a run from a store before manifests is
+/// sealed (its manifest written over the files present); a run stored under the key of
+/// the previous keying ([`key`]) — checked to be exactly that key of this configuration
+/// and inputs, its files checked against its manifest — gets today's key, the key's hex
+/// string replaced in `summary.json` and `config.toml` (each holds it once, nothing else
+/// of them changes) and its manifest rewritten. A run that is neither is left alone and
+/// its state returned as the error's message.
+pub fn seal_finished(cfg: &RunConfig, out_dir: &Path) -> Result<Sealed, RunError> {
+    let resolved = resolve(cfg)?;
+    let name = &resolved.name;
+    let dir = out_dir.join(name);
     let _lock = FileLock::acquire(&out_dir.join(".locks").join(format!("{name}.lock")))?;
-    match inspect_run(&setup, &dir, false)? {
-        Stored::Finished(_) => Ok(false),
+    let conflict = |reason: String| RunError::Conflict {
+        dir: dir.display().to_string(),
+        reason,
+    };
+    match inspect_run(&resolved, &dir, false)? {
+        Stored::Finished(_) => return Ok(Sealed::Current),
         Stored::Unsealed(_) => {
-            store::seal(&dir, &setup.provenance.run_key, None, &RUN_FILES)?;
-            Ok(true)
+            store::seal(&dir, resolved.key(), None, &RUN_FILES)?;
+            return Ok(Sealed::Sealed);
         }
-        Stored::Conflict(reason) | Stored::Corrupt(reason) => Err(RunError::Conflict {
-            dir: dir.display().to_string(),
-            reason,
-        }),
+        Stored::Conflict(reason) => {
+            // Perhaps the same run under the previous key: checked below.
+            if !rekey_finished(&resolved, &dir).map_err(|e| match e {
+                RekeyError::Io(e) => RunError::Io(e),
+                RekeyError::Refused(why) => conflict(format!("{reason} ({why})")),
+            })? {
+                return Err(conflict(reason));
+            }
+            Ok(Sealed::Rekeyed)
+        }
+        Stored::Corrupt(reason) => Err(conflict(reason)),
         Stored::Resume(_) | Stored::ToDo => Err(RunError::Setup {
-            run: name,
+            run: name.clone(),
             message: "not finished: nothing to seal".into(),
         }),
     }
+}
+
+/// Why a finished run was not moved to today's key.
+enum RekeyError {
+    Io(IoError),
+    Refused(String),
+}
+
+impl From<IoError> for RekeyError {
+    fn from(e: IoError) -> Self {
+        RekeyError::Io(e)
+    }
+}
+
+/// Moves the finished run in `dir` from the previous keying's run key to `resolved`'s:
+/// `Ok(false)` when `dir` does not hold that key (another run: left alone).
+fn rekey_finished(resolved: &ResolvedRun, dir: &Path) -> Result<bool, RekeyError> {
+    let legacy = key::legacy_run_key(&resolved.cfg, &resolved.provenance)
+        .map_err(|e| RekeyError::Refused(e.to_string()))?;
+    let code = code_identity();
+    let expect = Expect {
+        run_key: &legacy,
+        code: &code,
+        allow_other_code: false,
+        required: &REQUIRED_FILES,
+        legacy_checkpoint: CHECKPOINT_FILE,
+    };
+    let manifest = match store::inspect(dir, &expect)? {
+        Found::Finished { manifest, .. } => Some(manifest),
+        Found::Unsealed => None,
+        _ => return Ok(false),
+    };
+    let summary_path = dir.join("summary.json");
+    let summary: RunSummary = serde_json::from_slice(&read_file(&summary_path)?)
+        .map_err(|e| RekeyError::Refused(format!("{}: {e}", summary_path.display())))?;
+    if summary.provenance.run_key != legacy {
+        return Ok(false);
+    }
+    // Every byte but the key's stays: the key is 64 hex digits, found exactly once.
+    let mut rewritten = Vec::new();
+    for file in ["summary.json", "config.toml"] {
+        let path = dir.join(file);
+        let text = String::from_utf8(read_file(&path)?)
+            .map_err(|e| RekeyError::Refused(format!("{}: {e}", path.display())))?;
+        if text.matches(legacy.as_str()).count() != 1 {
+            return Err(RekeyError::Refused(format!(
+                "`{}` does not hold its run key exactly once",
+                path.display()
+            )));
+        }
+        rewritten.push((path, text.replace(legacy.as_str(), resolved.key())));
+    }
+    for (path, text) in rewritten {
+        write_atomic(&path, text.as_bytes())?;
+    }
+    let code = manifest.and_then(|m| m.code);
+    store::seal(dir, resolved.key(), code.as_ref(), &RUN_FILES)?;
+    Ok(true)
 }
 
 /// Makes sure the first stage `first` of a boost is finished *with* its trained stage.
 /// Landed results keep no `stage.safetensors`: the stage is then recomputed in
 /// `<out>/.stages/<name>/` (resumable there), its `days.csv` checked byte for byte against
 /// the stored run's, and the stage file added to the stored run (nothing of it replaced).
-fn ensure_stage(first: &RunConfig, ctx: &RunContext<'_>) -> Result<(), RunError> {
-    let summary = run(first, ctx)?;
-    let name = first.name();
+fn ensure_stage(first: &Stage, ctx: &RunContext<'_>) -> Result<(), RunError> {
+    let summary = run(&first.cfg, ctx)?;
+    let name = first.name.clone();
     let dir = ctx.out_dir.join(&name);
     if dir.join(STAGE_FILE).is_file() {
         return Ok(());
     }
-    let setup = prepare(first)?;
+    let resolved = resolve(&first.cfg)?;
     let rebuild = ctx.out_dir.join(".stages").join(&name);
     (ctx.notice)(&format!(
         "{name}: finished, but its {STAGE_FILE} was not kept (landed results keep only summaries): recomputing the stage ({} steps) in `{}`",
@@ -309,7 +374,7 @@ fn ensure_stage(first: &RunConfig, ctx: &RunContext<'_>) -> Result<(), RunError>
         .out_dir
         .join(".locks")
         .join(format!("{name}.stage.lock"));
-    run_in(&setup, ctx, &rebuild, &lock)?;
+    run_in(&resolved, ctx, &rebuild, &lock)?;
     let setup_err = |message: String| RunError::Setup {
         run: name.clone(),
         message,
@@ -337,7 +402,7 @@ fn ensure_stage(first: &RunConfig, ctx: &RunContext<'_>) -> Result<(), RunError>
     match store::inspect(
         &dir,
         &Expect {
-            run_key: &setup.provenance.run_key,
+            run_key: resolved.key(),
             code: &code_identity(),
             allow_other_code: false,
             required: &REQUIRED_FILES,
@@ -348,7 +413,7 @@ fn ensure_stage(first: &RunConfig, ctx: &RunContext<'_>) -> Result<(), RunError>
             store::add_to_manifest(&dir, &manifest, STAGE_FILE)?;
         }
         _ => {
-            store::seal(&dir, &setup.provenance.run_key, None, &RUN_FILES)?;
+            store::seal(&dir, resolved.key(), None, &RUN_FILES)?;
         }
     }
     (ctx.notice)(&format!(
@@ -358,128 +423,32 @@ fn ensure_stage(first: &RunConfig, ctx: &RunContext<'_>) -> Result<(), RunError>
     Ok(())
 }
 
-/// Loads the case, devices and profile and resolves every default of `cfg` from them:
-/// the paper's devices, IB-ER scale and AMBO `rx_scale` only for a network whose numbers
-/// are one of the embedded feeders'.
-fn load_setup(cfg: &RunConfig) -> Result<Setup, String> {
-    let case = load_case(&cfg.case).map_err(|e| e.to_string())?;
-    let net = Network::from_case(&case).map_err(|e| e.to_string())?;
-    let paper = net.embedded_match();
-    let specs = match (&cfg.devices, paper) {
-        (Some(d), _) => d.clone(),
-        (None, Some(name)) => paper_default_devices(name)
-            .ok_or_else(|| format!("no default devices for {name}"))?,
-        (None, None) => {
-            return Err(format!(
-                "`{}` is not one of the embedded feeders, so it has no default devices: give them with --devices FILE (TOML or JSON) or `devices` in the run configuration",
-                cfg.case
-            ))
-        }
-    };
-    let devices = DeviceSet::for_network(&net, &specs).map_err(|e| e.to_string())?;
-    let profile = match &cfg.profile {
-        Some(p) => Profile::from_path(Path::new(p)),
-        None => Profile::embedded(),
-    }
-    .map_err(|e| e.to_string())?;
-    let mut resolved = cfg.clone();
-    resolved.provenance = None;
-    let days = cfg.env.days;
-    let in_profile = cfg
-        .env
-        .first_day
-        .checked_add(days)
-        .is_some_and(|end| end <= profile.n_days());
-    if !in_profile {
-        return Err(format!(
-            "days {}..{}+{days} are outside the profile's {} days",
-            cfg.env.first_day,
-            cfg.env.first_day,
-            profile.n_days()
-        ));
-    }
-    resolved.train.total_steps = (days * STEPS_PER_DAY) as u64;
-    resolved.train.seed = cfg.seed;
-    resolved.sac.seed = cfg.seed;
-    resolved.env.scenario = Some(cfg.env.scenario.unwrap_or_else(|| match paper {
-        Some(name) => ScenarioConfig::paper(name),
-        None => ScenarioConfig::default(),
-    }));
-    if resolved.opf.rx_scale.is_none() {
-        resolved.opf.rx_scale = paper.and_then(paper_rx_scale);
-    }
-    resolved.devices = Some(specs.clone());
-    if cfg.uses_droop() {
-        resolved.droop = Some(cfg.droop.unwrap_or_default());
-    }
-    // The key sees contents, not paths: the case and profile enter through their hashes;
-    // a model-based run's key leaves out the learner and training settings it never uses.
-    let key_json = if cfg.method.learns() {
-        // The matmul thread count changes no bit of a result (tested), so it is keyed as 1:
-        // a run may be resumed with another.
-        serde_json::to_string(&RunConfig {
-            case: String::new(),
-            profile: None,
-            sac: rdrl::SacConfig {
-                threads: 1,
-                ..resolved.sac.clone()
-            },
-            ..resolved.clone()
-        })
-    } else if cfg.method == Method::Droop {
-        serde_json::to_string(&(
-            &resolved.method,
-            resolved.seed,
-            &resolved.env,
-            &resolved.opf,
-            &resolved.devices,
-            &resolved.droop,
-        ))
-    } else {
-        serde_json::to_string(&(
-            &resolved.method,
-            resolved.seed,
-            &resolved.env,
-            &resolved.opf,
-            &resolved.devices,
-        ))
-    }
-    .map_err(|e| e.to_string())?;
-    let provenance = Provenance::new(&net, &specs, &profile, &key_json);
-    resolved.provenance = Some(provenance.clone());
-    Ok(Setup {
-        net,
-        devices,
-        profile: Arc::new(profile),
-        resolved,
-        provenance,
-    })
-}
-
-/// The cached action table of a model-based policy over the run's days (computed once
-/// per content key; shared by every method and process of a sweep).
+/// The cached action table the run reads ([`ResolvedRun::table`]), over the run's days
+/// (computed once per content key; shared by every method and process of a sweep).
 fn action_table(
-    setup: &Setup,
-    model: Method,
+    resolved: &ResolvedRun,
     ctx: &RunContext<'_>,
 ) -> Result<Arc<ActionTable>, RunError> {
-    let cfg = &setup.resolved;
-    let model = match model {
-        Method::Mbo => PolicyModel::Accurate,
-        _ => PolicyModel::Approximate {
-            rx_scale: cfg.opf.rx_scale.ok_or_else(|| RunError::Config {
-                run: cfg.name(),
-                message: "AMBO needs opf.rx_scale (the embedded feeders have the paper's; give it for any other case)".into(),
-            })?,
-        },
+    let cfg = &resolved.cfg;
+    let setup_err = |message: String| RunError::Setup {
+        run: resolved.name.clone(),
+        message,
     };
+    let model = resolved
+        .table
+        .ok_or_else(|| setup_err("the run reads no model-based table".into()))?;
+    let scenario = cfg
+        .env
+        .scenario
+        .as_ref()
+        .ok_or_else(|| setup_err("the scenario is not resolved".into()))?;
     let spec = TableSpec {
-        net: &setup.net,
-        devices: &setup.devices,
-        profile: &setup.profile,
-        input_hashes: (&setup.provenance.network, &setup.provenance.profile),
-        scenario: cfg.env.scenario.as_ref().expect("resolved"),
-        opf: &cfg.opf,
+        net: &resolved.net,
+        devices: &resolved.devices,
+        profile: &resolved.profile,
+        input_hashes: (&resolved.provenance.network, &resolved.provenance.profile),
+        scenario,
+        opf: &key::keyed_opf(cfg),
         model,
         seed: cfg.seed,
         steps: (
@@ -491,9 +460,6 @@ fn action_table(
         .map(Arc::new)
         .map_err(|e| match e {
             CacheError::Io(e) => RunError::Io(e),
-            CacheError::Opf(e) => RunError::Setup {
-                run: cfg.name(),
-                message: e.to_string(),
-            },
+            CacheError::Opf(e) => setup_err(e.to_string()),
         })
 }

@@ -230,20 +230,43 @@ pub fn day_rows(rows: &[StepRow]) -> Vec<DayRow> {
         .collect()
 }
 
-pub(super) fn summarise(
-    setup: &Setup,
+/// Records a finished run in `dir`: its steps, days and plots, then its summary, then the
+/// manifest that seals them; the run's checkpoint, superseded, goes.
+pub(super) fn record_finished(
+    resolved: &ResolvedRun,
+    dir: &Path,
+    rows: &[StepRow],
+    wall_s: f64,
+    rates: &Rates,
+) -> Result<RunSummary, RunError> {
+    let days = day_rows(rows);
+    write_csv(&dir.join("steps.csv"), rows)?;
+    write_csv(&dir.join("days.csv"), &days)?;
+    plot_run(dir, &resolved.name, &days)?;
+    let summary = summarise(resolved, rows, &days, wall_s, rates);
+    write_json(&dir.join("summary.json"), &summary)?;
+    let code = code_identity();
+    store::seal(dir, resolved.key(), Some(&code), &RUN_FILES)?;
+    // The finished result supersedes the run's checkpoint (the store's own files).
+    store::remove_partial(dir, resolved.key())?;
+    store::remove_if_present(&dir.join(CHECKPOINT_FILE))?;
+    Ok(summary)
+}
+
+fn summarise(
+    resolved: &ResolvedRun,
     rows: &[StepRow],
     days: &[DayRow],
     wall_s: f64,
     rates: &Rates,
 ) -> RunSummary {
-    let cfg = &setup.resolved;
+    let cfg = &resolved.cfg;
     let k = FINAL_DAYS.min(days.len());
     let tail = &days[days.len() - k..];
     let mean = |f: fn(&DayRow) -> f64| tail.iter().map(f).sum::<f64>() / k as f64;
     RunSummary {
-        name: cfg.name(),
-        case: setup.net.name.clone(),
+        name: resolved.name.clone(),
+        case: resolved.net.name.clone(),
         method: cfg.method,
         seed: cfg.seed,
         days: days.len(),
@@ -262,7 +285,7 @@ pub(super) fn summarise(
         final_critic_loss_v: mean_of_some(tail.iter().map(|d| d.critic_loss_v)),
         final_days: k,
         resumed_at_step: rates.resumed_at,
-        provenance: setup.provenance.clone(),
+        provenance: resolved.provenance.clone(),
     }
 }
 

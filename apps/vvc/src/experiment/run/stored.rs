@@ -86,9 +86,9 @@ pub fn run_state_with(
     out_dir: &Path,
     allow_other_code: bool,
 ) -> Result<RunState, RunError> {
-    let setup = prepare(cfg)?;
-    let dir = out_dir.join(cfg.name());
-    Ok(match inspect_run(&setup, &dir, allow_other_code)? {
+    let resolved = resolve(cfg)?;
+    let dir = out_dir.join(&resolved.name);
+    Ok(match inspect_run(&resolved, &dir, allow_other_code)? {
         Stored::Finished(s) | Stored::Unsealed(s) => RunState::Finished(s),
         Stored::Resume(r) => RunState::Resumable {
             steps: r.rows.len() as u64,
@@ -115,21 +115,21 @@ pub fn code_identity() -> CodeIdentity {
     CodeIdentity::current(env!("CARGO_PKG_NAME"), env!("CARGO_PKG_VERSION"))
 }
 
-/// Reads and checks what `dir` holds for the run of `setup`. Reads only; an I/O error
+/// Reads and checks what `dir` holds for the run of `resolved`. Reads only; an I/O error
 /// other than a missing file is an error, never a reason to start over.
 pub(super) fn inspect_run(
-    setup: &Setup,
+    resolved: &ResolvedRun,
     dir: &Path,
     allow_other_code: bool,
 ) -> Result<Stored, RunError> {
-    let name = setup.resolved.name();
+    let name = resolved.name.clone();
     let setup_err = |message: String| RunError::Setup {
         run: name.clone(),
         message,
     };
     let code = code_identity();
     let expect = Expect {
-        run_key: &setup.provenance.run_key,
+        run_key: resolved.key(),
         code: &code,
         allow_other_code,
         required: &REQUIRED_FILES,
@@ -153,14 +153,14 @@ pub(super) fn inspect_run(
         Found::Unsealed => {
             let bytes = read_file(&summary_path)?;
             match serde_json::from_slice::<RunSummary>(&bytes) {
-                Ok(s) if s.provenance.run_key == setup.provenance.run_key => {
+                Ok(s) if s.provenance.run_key == resolved.key() => {
                     Stored::Unsealed(Box::new(s))
                 }
                 Ok(s) => Stored::Conflict(format!(
                     "`{}` holds a finished run of other inputs or settings (run key {}, this run {})",
                     dir.display(),
                     s.provenance.short_key(),
-                    setup.provenance.short_key()
+                    resolved.provenance.short_key()
                 )),
                 Err(e) => {
                     let format = serde_json::from_slice::<serde_json::Value>(&bytes)
@@ -225,11 +225,11 @@ pub(super) fn inspect_run(
             });
             match legacy {
                 Err(e) => Stored::Corrupt(format!("{}: {e}", path.display())),
-                Ok((_, key, _)) if key != setup.provenance.run_key => Stored::Conflict(format!(
+                Ok((_, key, _)) if key != resolved.key() => Stored::Conflict(format!(
                     "`{}` is a checkpoint of another run (run key {}, this run {})",
                     path.display(),
                     runs::hash::short(&key, 16),
-                    setup.provenance.short_key()
+                    resolved.provenance.short_key()
                 )),
                 Ok((ckpt, _, rows)) => {
                     let earlier_wall_s = ckpt.meta::<f64>(WALL_META).ok();
