@@ -67,7 +67,14 @@ pub(super) fn droop_rows(
             .clip(&mut action)
             .map_err(|e| setup_err(e.to_string()))?;
         let st = env.step(&action).map_err(|e| setup_err(e.to_string()))?;
-        let ev = env.last_evaluation().expect("a step evaluates its action");
+        // Every step of the environment evaluates its action; one that does not is a
+        // broken environment, reported as the run's failure, not a panic.
+        let ev = env.last_evaluation().ok_or_else(|| {
+            setup_err(format!(
+                "step {}: the environment stepped without an evaluation of its action",
+                k + 1
+            ))
+        })?;
         let reward = reward_total(ev.loss_kw, ev.violation, cfg.opf.c_v);
         rows.push(StepRow::deterministic(k, ev.loss_kw, ev.violation, reward));
         obs = st.obs;
