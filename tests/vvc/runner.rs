@@ -156,6 +156,17 @@ fn every_method_runs_and_rdrl_starts_at_its_base() {
     ] {
         assert!(md.contains(&format!("| {label} |")), "report lists {label}");
     }
+    // Each run names the code that computed it: this build's identity.
+    let mbo_run = "case33bw-mbo-s7-d2";
+    let summary: vvc::experiment::RunSummary =
+        serde_json::from_slice(&std::fs::read(dir.join(mbo_run).join("summary.json")).unwrap())
+            .unwrap();
+    let row = format!(
+        "| {mbo_run} | {} | {} |",
+        &summary.provenance.run_key[..16],
+        vvc::experiment::code_identity().describe()
+    );
+    assert!(md.contains(&row), "{row} not in the report");
     // The droop's curve is part of its resolved configuration (IEEE 1547 Category B).
     let droop_cfg = std::fs::read_to_string(dir.join("case33bw-droop-s7-d2/config.toml")).unwrap();
     assert!(
@@ -421,6 +432,16 @@ fn the_committed_results_regenerate_the_books_tables() {
     assert!(runs >= 20, "results/paper holds {runs} finished runs");
     let files = write_report(&copy).unwrap();
     let regenerated = std::fs::read_to_string(&files.tables).unwrap();
+    // The committed runs predate code identities, and the report says so for each.
+    let md = std::fs::read_to_string(&files.markdown).unwrap();
+    let before = md
+        .lines()
+        .filter(|l| l.ends_with("| before code identities (vvc 0.1.0) |"))
+        .count();
+    assert_eq!(
+        before, runs,
+        "every committed run is listed as before code identities"
+    );
     let committed = std::fs::read_to_string(results.join("tables.md")).unwrap();
     assert_eq!(
         regenerated, committed,

@@ -13,6 +13,7 @@ use std::path::{Path, PathBuf};
 use super::config::{BaseKind, Method};
 use super::io::{write_atomic, IoError};
 use super::plot::{line_chart, Chart, Series};
+use super::provenance::Provenance;
 use super::run::{DayRow, RunSummary, Wall, FINAL_DAYS};
 use crate::profile::STEPS_PER_DAY;
 
@@ -73,6 +74,7 @@ pub fn write_report(dir: &Path) -> Result<ReportFiles, ReportError> {
     if runs.is_empty() {
         return Err(ReportError::Empty(dir.display().to_string()));
     }
+    let code = code_table(&runs);
     // (case, days) → method label → runs of every seed.
     let mut groups: BTreeMap<(String, usize), BTreeMap<String, Vec<Finished>>> = BTreeMap::new();
     for r in runs {
@@ -325,6 +327,7 @@ pub fn write_report(dir: &Path) -> Result<ReportFiles, ReportError> {
         }
     }
     headline.push_str(&cost_line(&costs));
+    md.push_str(&code);
     let markdown = dir.join("report.md");
     write_atomic(&markdown, md.as_bytes())?;
     let tables_path = dir.join("tables.md");

@@ -234,3 +234,31 @@ pub(super) fn seeds_text(seeds: &[u64]) -> String {
         v.join(", ")
     )
 }
+
+/// Which code computed each run: its code identity (crate version, git commit, a hash of
+/// `Cargo.lock`, the CPU features the kernels dispatched to), or, for a run of a vvc
+/// before code identities were recorded, that version and the fact.
+pub(super) fn code_table(runs: &[Finished]) -> String {
+    let mut t = String::from(
+        "## The code behind each run\n\n\
+         Each run's code identity as its summary records it: crate version @ git commit, \
+         a hash of `Cargo.lock`, the CPU features the kernels dispatched to. A run computed \
+         by a vvc before code identities were recorded cannot name its code: it says so, \
+         with the version it recorded.\n\n\
+         | run | run key | code |\n|---|---|---|\n",
+    );
+    let mut rows: Vec<(&str, &Provenance)> = runs
+        .iter()
+        .map(|r| (r.summary.name.as_str(), &r.summary.provenance))
+        .collect();
+    rows.sort_by_key(|(name, _)| *name);
+    for (name, p) in rows {
+        let code = match &p.code {
+            Some(c) => c.describe(),
+            None => format!("before code identities (vvc {})", p.vvc_version),
+        };
+        let _ = writeln!(t, "| {name} | {} | {code} |", p.short_key());
+    }
+    t.push('\n');
+    t
+}
