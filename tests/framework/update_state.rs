@@ -205,14 +205,20 @@ fn saved_state_resumes_bit_identically() {
 
 /// Splitting every matmul's output columns over two threads changes no bit: each output
 /// element is the same dot product in the same order, only computed by another thread.
+/// At the paper's sizes (`SacConfig::rdrl_paper`'s 512 × 512 networks, its batch of 128),
+/// where the kernels block and split as they do in the paper's runs.
 #[test]
 fn two_matmul_threads_give_the_bits_of_one() {
+    let paper = SacConfig::rdrl_paper();
+    assert_eq!(paper.critic_hidden, vec![512, 512]);
     let mut rng = StdRng::seed_from_u64(5);
-    let batches: Vec<Batch> = (0..12).map(|_| random_batch(&mut rng, 96, 2)).collect();
+    let batch = rdrl::TrainConfig::rdrl_paper().batch_size;
+    assert_eq!(batch, 128);
+    let batches: Vec<Batch> = (0..12).map(|_| random_batch(&mut rng, batch, 2)).collect();
     let run = |threads: usize, gamma: f64| -> Snapshot {
         let cfg = SacConfig {
-            actor_hidden: vec![160, 96],
-            critic_hidden: vec![160, 96],
+            actor_hidden: paper.actor_hidden.clone(),
+            critic_hidden: paper.critic_hidden.clone(),
             gamma,
             threads,
             ..small_sac(2)

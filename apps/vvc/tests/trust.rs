@@ -284,14 +284,16 @@ fn concurrent_processes_share_one_output_folder_and_empty_shards_succeed() {
     std::fs::remove_dir_all(dir).unwrap();
 }
 
+/// End to end, at the paper's width (512 × 512 networks, batch 128): one and two matmul
+/// threads give the same steps and the same run key.
 #[test]
 fn two_matmul_threads_give_the_same_run_and_key() {
     let dir = temp_dir("threads");
     let cfg = write(
         &dir.join("run.toml"),
         "case = \"case33bw\"\nseed = 4\nmethod = { kind = \"drl\" }\n\
-         [env]\ndays = 3\n[sac]\nactor_hidden = [128, 128]\ncritic_hidden = [128, 128]\n\
-         [train]\nlearning_starts = 96\nupdates_per_step = 2\nbatch_size = 64\n",
+         [env]\ndays = 3\n[sac]\nactor_hidden = [512, 512]\ncritic_hidden = [512, 512]\n\
+         [train]\nlearning_starts = 96\nupdates_per_step = 1\nbatch_size = 128\n",
     );
     let out = |t: &str| dir.join(format!("t{t}"));
     for t in ["1", "2"] {

@@ -3,12 +3,13 @@ use rand::{rngs::StdRng, Rng, SeedableRng};
 
 /// The public two-thread workspaces split every matmul of width ≥ 64 by output
 /// columns; each output is the same dot product, so inference, the traced forward,
-/// the parameter gradients and the input gradient are the bits of one thread.
+/// the parameter gradients and the input gradient are the bits of one thread. At the
+/// paper's width (512 × 512 hidden layers).
 #[test]
 fn two_thread_workspaces_give_the_bits_of_one() {
     let shape = MlpShape {
         input: 37,
-        hidden: vec![160, 96],
+        hidden: vec![512, 512],
         output: 3,
         nets: 2,
         layer_norm: false,
