@@ -1,12 +1,12 @@
 //! One run, start to finish: `runs/<name>/{config.toml, steps.csv, days.csv,
 //! summary.json, *.svg}` (and `stage.safetensors` for a trained stage).
 //!
-//! A run is identified by its [`Provenance::run_key`], a hash of the resolved
-//! configuration and of the numbers of its network, devices and profile. `summary.json`
-//! is written last and marks the run finished: a finished run with the same key is not
-//! redone, one with another key is a conflict. A learning run writes
-//! `checkpoint.safetensors` at day boundaries (see [`RunContext::checkpoint_every_s`]); a
-//! rerun continues from it and ends bit-identical to an uninterrupted run. Every run
+//! A run is identified by its [`Provenance::run_key`], a hash of the numbers of its
+//! network and profile and of the resolved settings its method reads ([`key`]).
+//! `manifest.json` is written last and marks the run finished: a finished run with the
+//! same key is not redone, one with another key is a conflict. A learning run writes a
+//! checkpoint at day boundaries (see [`RunContext::checkpoint_every_s`]); a rerun
+//! continues from it and ends bit-identical to an uninterrupted run. Every run
 //! holds an exclusive lock (`<out>/.locks/<name>.lock`) while it works, so any number of
 //! processes may share one output folder.
 //!
