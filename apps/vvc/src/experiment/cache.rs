@@ -215,9 +215,11 @@ pub fn cached_table(
     Ok(table)
 }
 
-/// The stored tables in `dir` whose names start with `stem`, with the step range their
-/// names give (first, count), widest first.
-fn stored_ranges(dir: &Path, stem: &str) -> Result<Vec<(PathBuf, (usize, usize))>, IoError> {
+/// A stored table's file and the step range (first, count) its name gives.
+type StoredRange = (PathBuf, (usize, usize));
+
+/// The stored tables in `dir` whose names start with `stem`, widest first.
+fn stored_ranges(dir: &Path, stem: &str) -> Result<Vec<StoredRange>, IoError> {
     let entries = match std::fs::read_dir(dir) {
         Ok(e) => e,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),

@@ -271,21 +271,18 @@ pub fn seal_finished(cfg: &RunConfig, out_dir: &Path) -> Result<Sealed, RunError
         reason,
     };
     match inspect_run(&resolved, &dir, false)? {
-        Stored::Finished(_) => return Ok(Sealed::Current),
+        Stored::Finished(_) => Ok(Sealed::Current),
         Stored::Unsealed(_) => {
             store::seal(&dir, resolved.key(), None, &RUN_FILES)?;
-            return Ok(Sealed::Sealed);
+            Ok(Sealed::Sealed)
         }
-        Stored::Conflict(reason) => {
-            // Perhaps the same run under the previous key: checked below.
-            if !rekey_finished(&resolved, &dir).map_err(|e| match e {
-                RekeyError::Io(e) => RunError::Io(e),
-                RekeyError::Refused(why) => conflict(format!("{reason} ({why})")),
-            })? {
-                return Err(conflict(reason));
-            }
-            Ok(Sealed::Rekeyed)
-        }
+        // Perhaps the same run under the previous keying's key.
+        Stored::Conflict(reason) => match rekey_finished(&resolved, &dir) {
+            Ok(true) => Ok(Sealed::Rekeyed),
+            Ok(false) => Err(conflict(reason)),
+            Err(RekeyError::Io(e)) => Err(RunError::Io(e)),
+            Err(RekeyError::Refused(why)) => Err(conflict(format!("{reason} ({why})"))),
+        },
         Stored::Corrupt(reason) => Err(conflict(reason)),
         Stored::Resume(_) | Stored::ToDo => Err(RunError::Setup {
             run: name.clone(),
