@@ -4,9 +4,10 @@
 //!
 //! Each hash is SHA-256 (hex) over a canonical byte form: the parsed network's numbers
 //! (its serde form without the case name), the device set, the profile's `f64` values
-//! (their bits), and the resolved run configuration (JSON, with the case and profile
-//! *paths* replaced by those hashes). [`FORMAT_VERSION`] enters every key, so a change of
-//! the result format or of what a run computes invalidates old results.
+//! (their bits), and the resolved settings a run reads (JSON, with the case and profile
+//! *paths* replaced by those hashes; what each method's key holds is in
+//! `experiment/run/key.rs`). [`FORMAT_VERSION`] enters every key, so a change of the
+//! result format or of what a run computes invalidates old results.
 
 use runs::CodeIdentity;
 use serde::{Deserialize, Serialize};
@@ -49,7 +50,9 @@ pub struct Provenance {
     pub devices: String,
     /// [`hash_profile`].
     pub profile: String,
-    /// Hash of all of the above and the resolved configuration: the run's identity.
+    /// Hash of the network's and the profile's hashes and of the resolved settings the
+    /// run reads (devices among them, `p_max_mw` only for a run on the droop): the run's
+    /// identity.
     pub run_key: String,
     /// The code that ran it (`None` in results of a vvc before code identities). Not part
     /// of the run key: a finished run is the same result whoever computed it, but a

@@ -4,12 +4,12 @@
 //! What each method reads, and so what its key holds (besides the format version, the
 //! network's numbers and the profile's values):
 //!
-//! | method                         | settings keyed                                          |
-//! |--------------------------------|---------------------------------------------------------|
-//! | MBO                            | method, seed, env, OPF without `rx_scale`, devices       |
-//! | AMBO                           | method, seed, env, OPF, devices                          |
-//! | droop                          | method, seed, env, OPF without `rx_scale`, devices with `p_max_mw`, curve |
-//! | DRL, RDRL, BRDRL               | the whole resolved configuration, as below              |
+//! | method           | settings keyed                                                           |
+//! |------------------|--------------------------------------------------------------------------|
+//! | MBO              | method, seed, env, OPF without `rx_scale`, devices                        |
+//! | AMBO             | method, seed, env, OPF, devices                                           |
+//! | droop            | method, seed, env, OPF without `rx_scale`, devices with `p_max_mw`, curve |
+//! | DRL, RDRL, BRDRL | the whole resolved configuration, as below                               |
 //!
 //! Devices enter by kind, bus and `q_max_mvar`; `p_max_mw` only for a run on the droop,
 //! whose rating is `S = hypot(Q̄, P̄)` (no other method reads it). `rx_scale` enters only
