@@ -394,16 +394,23 @@ impl Dispatcher {
                 let sw = col_s + w;
                 prog.q[sw] = self.spec.penalty_per_pu;
                 prog.at_most(Row::new(0.0).with(sw, -1.0));
-                // V = v_b − Σ_c R_{w,c} p_c / V0.
+                // V = v_b − Σ_c R_{w,c} p_c / V0. A band row that no feasible p can
+                // violate is left out (exact; it makes the program about a third smaller).
                 let mut upper = Row::new(vmax - v).with(sw, -1.0);
                 let mut lower = Row::new(v - vmin).with(sw, -1.0);
+                let mut reach = 0.0;
                 for (c, site) in self.spec.sites.iter().enumerate() {
                     let k = self.r_watch[w][site.bus] / self.v0;
                     upper = upper.with(col_p + c, -k);
                     lower = lower.with(col_p + c, k);
+                    reach += k.abs() * site.power_max_mw / s;
                 }
-                prog.at_most(upper);
-                prog.at_most(lower);
+                if v + reach > vmax {
+                    prog.at_most(upper);
+                }
+                if v - reach < vmin {
+                    prog.at_most(lower);
+                }
             }
             v_base.push(vb);
         }
