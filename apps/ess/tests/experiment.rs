@@ -62,7 +62,7 @@ fn the_oracle_is_never_below_the_mpc_on_the_ac_model() {
 fn tiny(method: Method, lambda: Option<f32>) -> RunConfig {
     RunConfig::new(RawRun {
         method,
-        seed: 1,
+        seed: if method.learns() { 1 } else { 0 },
         lambda,
         first_lambda: None,
         first_days: None,
@@ -111,9 +111,13 @@ fn an_interrupted_learning_run_resumes_to_the_same_bytes() {
         "{notes:?}"
     );
     let (a, b) = (whole.join(cfg.name()), cut.join(cfg.name()));
-    for f in ["days.csv", "train.csv", "curve.csv", "stage.safetensors"] {
+    for f in ["days.csv", "train.csv", "curve.csv"] {
         assert_eq!(bytes(&a, f), bytes(&b, f), "{f}");
     }
+    // The stage's tensors and metadata (safetensors writes its header's metadata in hash
+    // order, so the file's bytes may differ where its content does not).
+    let stage = |d: &Path| rdrl::Checkpoint::from_bytes(&bytes(d, "stage.safetensors")).unwrap();
+    assert_eq!(stage(&a), stage(&b));
     assert!(
         !b.join("checkpoint.json").exists(),
         "the checkpoint is removed once finished"

@@ -42,7 +42,7 @@ impl Method {
 pub enum EvalSet {
     /// RL-ADN's 45 test days.
     Test,
-    /// Every tenth training day (12 days), to choose λ without touching the test days.
+    /// Every tenth training day (13 days), to choose λ without touching the test days.
     Validation,
 }
 
@@ -108,9 +108,10 @@ impl From<RunConfig> for RawRun {
     }
 }
 
-/// Largest λ digits a run name carries (λ is written with at most 3 decimals).
+/// Whether λ is in `(0, 1]` with at most 3 decimals (what a run name can carry).
 fn lambda_ok(l: f32) -> bool {
-    l > 0.0 && l <= 1.0 && ((l * 1000.0).round() - l * 1000.0).abs() < 1e-3
+    let k = (l * 1000.0).round();
+    l > 0.0 && l <= 1.0 && k >= 1.0 && (k - l * 1000.0).abs() < 1e-3
 }
 
 impl RunConfig {

@@ -98,6 +98,13 @@ pub struct Task {
     make: Make,
 }
 
+impl Task {
+    /// The run this task makes once the tasks it waits for have given `deps`.
+    pub fn config_given(&self, deps: &[RunSummary]) -> Result<RunConfig, String> {
+        (self.make)(deps)
+    }
+}
+
 /// A preset as tasks.
 pub struct Reproduction {
     /// The tasks in the order they are started when ready.

@@ -189,22 +189,25 @@ pub fn write_report(out: &Path, runs: &[FinishedRun]) -> Result<String, ReportEr
     if !sweep.is_empty() {
         let _ = writeln!(
             md,
-            "\n## λ sweep (RDRL, seed 0, validation days: every tenth training day)\n"
+            "\n## λ sweep (RDRL, seed 0, validation days: every tenth training day; MPC and oracle on the same days)\n"
         );
         let _ = writeln!(
             md,
-            "| λ | training days | validation return | saving (€) | violation steps |"
+            "| run | training days | validation return | saving (€) | penalty | violation steps |"
         );
-        let _ = writeln!(md, "|---:|---:|---:|---:|---:|");
+        let _ = writeln!(md, "|---|---:|---:|---:|---:|---:|");
         for s in &sweep {
             let r = s.config.raw();
             let _ = writeln!(
                 md,
-                "| {} | {} | {:.2} | {:.2} | {} |",
-                r.lambda.map_or("–".into(), |l| l.to_string()),
-                r.learning.as_ref().map_or(0, |l| l.days),
+                "| {} | {} | {:.2} | {:.2} | {:.2} | {} |",
+                label(s),
+                r.learning
+                    .as_ref()
+                    .map_or("–".into(), |l| l.days.to_string()),
                 s.saving_eur + s.voltage_penalty,
                 s.saving_eur,
+                s.voltage_penalty,
                 s.violation_steps
             );
         }

@@ -198,47 +198,43 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
     let preset = Preset::named(&args.preset).map_err(anyhow::Error::msg)?;
     let repro = Reproduction::new(&preset).map_err(anyhow::Error::msg)?;
     if args.plan {
+        let out = &args.run.store.out;
         println!(
             "preset `{}`: {} runs into {}",
             preset.name,
             repro.tasks.len(),
-            args.run.store.out.display()
+            out.display()
         );
+        // A task that waits is named once the runs it waits for have finished.
+        let mut finished: Vec<Option<ess::experiment::RunSummary>> = Vec::new();
         for t in &repro.tasks {
-            let state = if args
-                .run
-                .store
-                .out
-                .join(&t.label)
-                .join("manifest.json")
-                .exists()
-            {
-                "finished"
-            } else if args
-                .run
-                .store
-                .out
-                .join(&t.label)
-                .join("checkpoint.json")
-                .exists()
-            {
-                "partial"
-            } else {
-                "to run"
+            let deps: Option<Vec<_>> = t.deps.iter().map(|&d| finished[d].clone()).collect();
+            let name = deps.and_then(|d| t.config_given(&d).ok()).map(|c| c.name());
+            let (shown, state) = match &name {
+                None => (t.label.clone(), "waits".to_string()),
+                Some(n) if out.join(n).join("manifest.json").exists() => {
+                    (n.clone(), "finished".into())
+                }
+                Some(n) if out.join(n).join("checkpoint.json").exists() => {
+                    (n.clone(), "partial".into())
+                }
+                Some(n) => (n.clone(), "to run".into()),
             };
-            let deps = if t.deps.is_empty() {
+            finished.push(match (&name, state.as_str()) {
+                (Some(n), "finished") => ess::experiment::run::read_summary(&out.join(n), n).ok(),
+                _ => None,
+            });
+            let after = t
+                .deps
+                .iter()
+                .map(|d| repro.tasks[*d].label.as_str())
+                .collect::<Vec<_>>();
+            let after = if after.is_empty() {
                 String::new()
             } else {
-                format!(
-                    " (after {})",
-                    t.deps
-                        .iter()
-                        .map(|d| repro.tasks[*d].label.as_str())
-                        .collect::<Vec<_>>()
-                        .join(", ")
-                )
+                format!(" (after {})", after.join(", "))
             };
-            println!("  {:<32} {state}{deps}", t.label);
+            println!("  {shown:<34} {state}{after}");
         }
         return Ok(());
     }
