@@ -66,7 +66,7 @@ fn tiny(method: Method, lambda: Option<f32>) -> RunConfig {
         lambda,
         first_lambda: None,
         first_days: None,
-        learning: method.learns().then(|| Learning {
+        learning: method.learns().then_some(Learning {
             days: 4,
             hidden: 8,
             learning_starts_days: 1,

@@ -9,7 +9,7 @@
 //! lock `<out>/.locks/<name>.lock` while it works; a learning run checkpoints at day
 //! boundaries and resumes bit-identically.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -98,7 +98,7 @@ impl World {
     pub fn embedded() -> Result<World, crate::data::DataError> {
         let net = feeder()?;
         let series = Arc::new(Series::embedded(&net)?);
-        let days: Vec<(&str, &Vec<Vec<f64>>, &Vec<f64>)> = series
+        let days: Vec<DayData<'_>> = series
             .days
             .iter()
             .map(|d| (d.date.as_str(), &d.net_load_mw, &d.price))
@@ -122,6 +122,9 @@ impl World {
         all[..k].to_vec()
     }
 }
+
+/// A day as the data hash covers it: date, net loads, prices.
+type DayData<'a> = (&'a str, &'a Vec<Vec<f64>>, &'a Vec<f64>);
 
 /// Where results go and what a caller is told.
 pub struct RunContext<'a> {
@@ -323,7 +326,7 @@ pub fn run(cfg: &RunConfig, world: &World, ctx: &RunContext<'_>) -> Result<RunSu
         Method::Sac | Method::Rdrl | Method::Brdrl => {
             let base = match cfg.raw().method {
                 Method::Sac => LearnBase::Center(ConstantBase::center(&world.fleet.action_space())),
-                Method::Rdrl => LearnBase::Mpc(mpc()?),
+                Method::Rdrl => LearnBase::Mpc(Box::new(mpc()?)),
                 _ => LearnBase::Stage(Box::new(first_stage(cfg, world, ctx, mpc()?)?)),
             };
             let out = learn(
@@ -417,7 +420,7 @@ enum LearnBase {
     /// The centre of the box (SAC alone).
     Center(ConstantBase),
     /// The MPC (RDRL).
-    Mpc(Mpc),
+    Mpc(Box<Mpc>),
     /// A trained RDRL stage (BRDRL).
     Stage(Box<Residual<Mpc, GaussianActor>>),
 }
@@ -505,7 +508,7 @@ fn learn(
     resolved: &Resolved,
     world: &World,
     ctx: &RunContext<'_>,
-    dir: &PathBuf,
+    dir: &Path,
     mut base: LearnBase,
     partial: Option<store::Partial>,
     days: &[usize],
@@ -601,7 +604,7 @@ fn learn(
             saving_eur: ep.returns[0],
             voltage_penalty: ep.returns[1],
         });
-        if day % learning.eval_every_days == 0 && day < learning.days {
+        if day.is_multiple_of(learning.eval_every_days) && day < learning.days {
             let r =
                 evaluate(&trainer, &mut eval_env, &eval_base).map_err(|e| fail(e.to_string()))?;
             rows.curve.push(curve_point(day, &r));

@@ -157,7 +157,7 @@ impl Dispatcher {
         let tree: RadialTree = net
             .check_radial()
             .map_err(|e| DispatchError::Input(e.to_string()))?;
-        if net.kinds.iter().any(|k| *k == BusKind::Pv) {
+        if net.kinds.contains(&BusKind::Pv) {
             return bad(format!(
                 "{}: generator (PV) buses are not modelled",
                 net.name
@@ -416,11 +416,11 @@ impl Dispatcher {
         }
         let x = prog.solve("LinDistFlow")?;
         let mut plan = self.storage_plan(&x, t_len, per, 0, n_s);
-        for t in 0..t_len {
+        for (t, vb) in v_base.iter().enumerate() {
             let p = &plan.power_mw[t];
             let vm = (0..n_w)
                 .map(|w| {
-                    v_base[t][w]
+                    vb[w]
                         - self
                             .spec
                             .sites

@@ -88,8 +88,8 @@ fn the_band_penalty_moves_the_battery_and_the_socp_matches_ac_power_flow() {
     );
     // The SOCP's voltages and import equal an AC power flow of its own plan.
     let mut pf = PowerFlow::new(&net).unwrap();
-    for t in 0..2 {
-        let mut p = load[t].clone();
+    for (t, lt) in load.iter().enumerate() {
+        let mut p = lt.clone();
         p[2] += socp.power_mw[t][0];
         let inj = Injections {
             p_pu: p.iter().map(|v| -v).collect(),

@@ -162,7 +162,7 @@ fn train(args: TrainArgs) -> Result<()> {
         lambda: args.lambda,
         first_lambda: args.first_lambda,
         first_days: args.first_days,
-        learning: method.learns().then(|| Learning {
+        learning: method.learns().then_some(Learning {
             days: args.days,
             hidden: args.hidden,
             learning_starts_days: args.learning_starts_days,
