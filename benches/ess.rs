@@ -21,8 +21,14 @@ fn bench_ess(c: &mut Criterion) {
     let series = Arc::new(Series::embedded(&net).expect("embedded series"));
     let fleet = Fleet::rl_adn();
     let mut group = c.benchmark_group("ess");
-    let mut env = EssEnv::new(&net, Arc::clone(&series), fleet.clone(), series.train.clone(), DayOrder::Random)
-        .expect("environment");
+    let mut env = EssEnv::new(
+        &net,
+        Arc::clone(&series),
+        fleet.clone(),
+        series.train.clone(),
+        DayOrder::Random,
+    )
+    .expect("environment");
     env.reset(Some(0)).expect("reset");
     let mut k = 0u32;
     group.throughput(Throughput::Elements(1));
@@ -40,8 +46,12 @@ fn bench_ess(c: &mut Criterion) {
     let mpc = Mpc::new(&net, &fleet, Arc::clone(&series), Forecast::TrainingMean).expect("mpc");
     let day = series.test[0];
     let start = fleet.start_energy_kwh();
-    group.bench_function("mpc_plan_96", |b| b.iter(|| mpc.plan(day, 0, &start).expect("plan")));
-    group.bench_function("mpc_plan_48", |b| b.iter(|| mpc.plan(day, 48, &start).expect("plan")));
+    group.bench_function("mpc_plan_96", |b| {
+        b.iter(|| mpc.plan(day, 0, &start).expect("plan"))
+    });
+    group.bench_function("mpc_plan_48", |b| {
+        b.iter(|| mpc.plan(day, 48, &start).expect("plan"))
+    });
     let disp = dispatcher(&net, &fleet).expect("dispatcher");
     group.sample_size(10);
     group.bench_function("oracle_day", |b| {

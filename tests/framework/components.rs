@@ -3,9 +3,9 @@
 use super::common::{short_train, small_sac};
 use rdrl::toy::QuadraticBandit;
 use rdrl::{
-    BasePolicy, BoundsFit, BoxSpace, ConstantBase, CriticSet, CsvMetrics, Environment, EpisodeStatus, Learner,
-    MemoryMetrics, ReplayBuffer, Residual, ResidualActor, ResidualError, ResidualMap, RewardSpec,
-    Sac, Step, TrainError, Transition,
+    BasePolicy, BoundsFit, BoxSpace, ConstantBase, CriticSet, CsvMetrics, Environment,
+    EpisodeStatus, Learner, MemoryMetrics, ReplayBuffer, Residual, ResidualActor, ResidualError,
+    ResidualMap, RewardSpec, Sac, Step, TrainError, Transition,
 };
 
 fn temp_dir(tag: &str) -> std::path::PathBuf {
@@ -72,8 +72,10 @@ fn a_scaled_map_fits_each_side_of_the_base_into_narrow_bounds() {
     // The clipped map loses the difference between u = −1 and u = −0.7 here.
     let clip = ResidualMap::new(space, 0.5).unwrap();
     let mut c = [[0.0f32]; 2];
-    clip.apply_within(&narrow, &[0.0], &[-1.0], &mut c[0]).unwrap();
-    clip.apply_within(&narrow, &[0.0], &[-0.7], &mut c[1]).unwrap();
+    clip.apply_within(&narrow, &[0.0], &[-1.0], &mut c[0])
+        .unwrap();
+    clip.apply_within(&narrow, &[0.0], &[-0.7], &mut c[1])
+        .unwrap();
     assert_eq!(c, [[-100.0], [-100.0]]);
     // The fit survives a serde round trip, and the default is not written.
     let json = serde_json::to_string(&map).unwrap();
