@@ -126,6 +126,8 @@ pub struct VvcEnv {
     spec: RewardSpec,
     current: Current,
     last: Option<AcEvaluation>,
+    /// Bus voltage magnitudes of the last executed (or evaluated) action, p.u.
+    last_vm: Vec<f64>,
 }
 
 impl VvcEnv {
@@ -198,6 +200,7 @@ impl VvcEnv {
             },
             profile,
             last: None,
+            last_vm: Vec::with_capacity(n_bus),
         })
     }
 
@@ -211,9 +214,24 @@ impl VvcEnv {
         self.last.as_ref()
     }
 
+    /// The bus voltage magnitudes (p.u., bus-row order) of the power flow of the last
+    /// executed (or evaluated) action, the one its reward was computed from; empty before
+    /// the first action.
+    pub fn last_voltages(&self) -> &[f64] {
+        &self.last_vm
+    }
+
     /// The scenario of the current state.
     pub fn current(&self) -> &Current {
         &self.current
+    }
+
+    /// Makes the next power flow start flat, as in a new environment. Newton's result
+    /// depends on where it starts to the last bits, so an environment reset with a seed
+    /// after this gives the same observations, bit for bit, whatever it played before
+    /// (what a gymnasium user expects of `reset(seed=…)`).
+    pub fn forget_warm_start(&mut self) {
+        self.evaluator.power_flow_mut().reset();
     }
 
     fn publish(&mut self) {
@@ -285,6 +303,10 @@ impl VvcEnv {
             .evaluate(&self.current.scenario, &self.q_buf)
             .map_err(|source| EnvError::PowerFlow { step, source })?;
         self.last = Some(ev);
+        self.last_vm.clear();
+        if let Some(sol) = self.evaluator.last_solution() {
+            self.last_vm.extend_from_slice(&sol.vm_pu);
+        }
         Ok(reward_components(ev.loss_kw, ev.violation).to_vec())
     }
 }
@@ -395,6 +417,7 @@ impl rdrl::Environment for VvcEnv {
         self.t = state.t;
         self.q_prev = state.q_prev;
         self.last = None;
+        self.last_vm.clear();
         self.publish();
         Ok(())
     }

@@ -22,5 +22,5 @@ pub use provenance::Provenance;
 pub use report::{write_report, ReportFiles};
 pub use run::{
     code_identity, run, run_state, run_state_with, seal_finished, stage_state, RunContext,
-    RunError, RunState, RunSummary, Wall, CHECKPOINT_FILE, STAGE_FILE,
+    RunError, RunInputs, RunState, RunSummary, Wall, CHECKPOINT_FILE, STAGE_FILE,
 };

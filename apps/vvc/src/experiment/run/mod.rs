@@ -36,7 +36,7 @@ use super::config::{BaseKind, Method, RunConfig};
 use super::provenance::{Provenance, FORMAT_VERSION};
 use crate::case::load_case;
 use crate::device::{paper_default_devices, DeviceSet};
-use crate::environment::{reward_total, ActionTable, DroopBase, ModelBase, VvcEnv};
+use crate::environment::{reward_total, ActionTable, DroopBase, ModelBase, VoltVarCurve, VvcEnv};
 use crate::network::Network;
 use crate::opf::{paper_rx_scale, ModelBasedPolicy, PolicyModel};
 use crate::profile::{Profile, ScenarioConfig, STEPS_PER_DAY};
@@ -158,6 +158,90 @@ fn prepare(cfg: &RunConfig) -> Result<Setup, RunError> {
         message,
     })?;
     load_setup(cfg).map_err(|message| RunError::Setup { run: name, message })
+}
+
+/// The inputs of a configuration, loaded and resolved exactly as [`run`] resolves them
+/// (validation, the paper's devices, scenario settings and AMBO factor for an embedded
+/// feeder), for code that plays the environment outside the runner, such as the Python
+/// package. Nothing is read from or written to a run folder.
+pub struct RunInputs {
+    /// The accurate network.
+    pub net: Network,
+    /// The devices on it.
+    pub devices: DeviceSet,
+    /// The load/generation profile.
+    pub profile: Arc<Profile>,
+    /// The configuration with every default filled in.
+    pub resolved: RunConfig,
+}
+
+impl RunInputs {
+    /// Loads and resolves the inputs of `cfg` (its method only decides which defaults
+    /// are filled in, as for a run).
+    pub fn load(cfg: &RunConfig) -> Result<RunInputs, RunError> {
+        let setup = prepare(cfg)?;
+        Ok(RunInputs {
+            net: setup.net,
+            devices: setup.devices,
+            profile: setup.profile,
+            resolved: setup.resolved,
+        })
+    }
+
+    /// The environment of a run of this configuration (its seed, days and scenarios).
+    pub fn env(&self) -> Result<VvcEnv, crate::environment::EnvError> {
+        let cfg = &self.resolved;
+        VvcEnv::new(
+            &self.net,
+            &self.devices,
+            &cfg.opf,
+            Arc::clone(&self.profile),
+            &cfg.env,
+            cfg.seed,
+        )
+    }
+
+    /// The model-based policy of `method` (`Mbo` or `Ambo`) as a run's action table
+    /// computes it: the OPF on the accurate network, or on the one with r and x scaled
+    /// by the resolved `opf.rx_scale`.
+    pub fn model_based_policy(&self, method: Method) -> Result<ModelBasedPolicy, RunError> {
+        let cfg = &self.resolved;
+        let model = policy_model(cfg, method)?;
+        ModelBasedPolicy::new(&self.net, &self.devices, model, &cfg.opf).map_err(|e| {
+            RunError::Setup {
+                run: cfg.name(),
+                message: e.to_string(),
+            }
+        })
+    }
+
+    /// The droop base with `curve` (IEEE 1547 Category B for `None`).
+    pub fn droop_base(&self, curve: Option<VoltVarCurve>) -> Result<DroopBase, RunError> {
+        DroopBase::new(curve.unwrap_or_default(), self.net.n_bus(), &self.devices).map_err(
+            |message| RunError::Config {
+                run: self.resolved.name(),
+                message,
+            },
+        )
+    }
+}
+
+/// The network model of a model-based `method`: MBO's accurate network, or AMBO's with r
+/// and x scaled by `cfg.opf.rx_scale` (which must be resolved).
+fn policy_model(cfg: &RunConfig, method: Method) -> Result<PolicyModel, RunError> {
+    match method {
+        Method::Mbo => Ok(PolicyModel::Accurate),
+        Method::Ambo => Ok(PolicyModel::Approximate {
+            rx_scale: cfg.opf.rx_scale.ok_or_else(|| RunError::Config {
+                run: cfg.name(),
+                message: "AMBO needs opf.rx_scale (the embedded feeders have the paper's; give it for any other case)".into(),
+            })?,
+        }),
+        other => Err(RunError::Config {
+            run: cfg.name(),
+            message: format!("{} is not a model-based method (mbo or ambo)", other.label()),
+        }),
+    }
 }
 
 /// Runs `cfg` (or returns its stored summary if it already finished).
@@ -464,15 +548,7 @@ fn action_table(
     ctx: &RunContext<'_>,
 ) -> Result<Arc<ActionTable>, RunError> {
     let cfg = &setup.resolved;
-    let model = match model {
-        Method::Mbo => PolicyModel::Accurate,
-        _ => PolicyModel::Approximate {
-            rx_scale: cfg.opf.rx_scale.ok_or_else(|| RunError::Config {
-                run: cfg.name(),
-                message: "AMBO needs opf.rx_scale (the embedded feeders have the paper's; give it for any other case)".into(),
-            })?,
-        },
-    };
+    let model = policy_model(cfg, model)?;
     let spec = TableSpec {
         net: &setup.net,
         devices: &setup.devices,
