@@ -1,0 +1,139 @@
+"""Bad input raises GridError carrying the Rust core's message (file, line, field)."""
+
+import numpy as np
+import pytest
+
+import rdrl_grid
+from rdrl_grid import GridError
+
+
+def test_grid_error_is_a_value_error():
+    assert issubclass(GridError, ValueError)
+
+
+def test_bad_case_file_names_file_and_line(tmp_path, repo):
+    text = (repo / "apps/grid/data/cases/case33bw.m").read_text().splitlines()
+    text.insert(20, "mpc.bus(:, PD) = sqrt(mpc.bus(:, PD));")
+    bad = tmp_path / "bad33.m"
+    bad.write_text("\n".join(text) + "\n")
+    with pytest.raises(GridError) as e:
+        rdrl_grid.powerflow(bad)
+    msg = str(e.value)
+    assert "bad33.m" in msg and "21" in msg
+    with pytest.raises(GridError, match="bad33.m"):
+        rdrl_grid.VoltVarEnv(bad)
+
+
+def test_missing_case():
+    with pytest.raises(GridError, match="no_such_case"):
+        rdrl_grid.powerflow("no_such_case.m")
+
+
+def test_custom_case_needs_devices(tmp_path, repo):
+    text = (repo / "apps/grid/data/cases/case33bw.m").read_text()
+    # Another feeder (one load changed) is not the embedded one: no default devices.
+    mine = tmp_path / "mine.m"
+    mine.write_text(text.replace("\t2\t1\t100\t60\t", "\t2\t1\t101\t60\t", 1))
+    with pytest.raises(GridError, match="devices"):
+        rdrl_grid.VoltVarEnv(mine, days=1)
+    with pytest.raises(GridError, match="devices"):
+        rdrl_grid.opf(mine)
+    devices = [
+        {"kind": "IbEr", "bus_number": 18, "q_max_mvar": 1.5, "p_max_mw": 2.0},
+        {"kind": "Svg", "bus_number": 33, "q_max_mvar": 1.0, "p_max_mw": 0.0},
+    ]
+    env = rdrl_grid.VoltVarEnv(mine, days=1, devices=devices)
+    assert env.action_space.shape == (2,)
+    assert list(env.description["device_buses"]) == [18, 33]
+    out = rdrl_grid.opf(mine, devices=devices)
+    assert out["q_mvar"].shape == (2,)
+    toml = tmp_path / "devices.toml"
+    toml.write_text('[[devices]]\nkind = "Svg"\nbus_number = 99\nq_max_mvar = 1.0\np_max_mw = 0.0\n')
+    with pytest.raises(GridError, match="99"):
+        rdrl_grid.VoltVarEnv(mine, days=1, devices=toml)
+    toml.write_text('[[devices]]\nkind = "Svg"\nbus_numbr = 9\nq_max_mvar = 1.0\np_max_mw = 0.0\n')
+    with pytest.raises(GridError, match=r"(?s)devices\.toml.*line 3.*bus_numbr"):
+        rdrl_grid.VoltVarEnv(mine, days=1, devices=toml)
+
+
+def test_bad_profile_names_its_line(tmp_path):
+    rows = ["load,gen"] + ["0.5,0.1"] * 96
+    rows[40] = "-0.5,0.1"
+    bad = tmp_path / "profile.csv"
+    bad.write_text("\n".join(rows) + "\n")
+    with pytest.raises(GridError) as e:
+        rdrl_grid.VoltVarEnv(days=1, profile=bad)
+    assert "profile.csv" in str(e.value) and "41" in str(e.value)
+
+
+def test_custom_profile_runs(tmp_path):
+    rows = ["load,gen"] + ["0.8,0.3"] * 192
+    good = tmp_path / "flat.csv"
+    good.write_text("\n".join(rows) + "\n")
+    env = rdrl_grid.VoltVarEnv(days=2, profile=good)
+    assert env.episode_steps == 192
+    with pytest.raises(GridError, match="outside the profile"):
+        rdrl_grid.VoltVarEnv(days=3, profile=good)
+
+
+def test_bad_actions():
+    env = rdrl_grid.VoltVarEnv(days=1)
+    a = np.zeros(env.action_space.shape, np.float32)
+    with pytest.raises(GridError, match="before reset"):
+        env.step(a)
+    env.reset(seed=0)
+    with pytest.raises(GridError, match=r"step 0: invalid action: 2 values for \d+ devices"):
+        env.step(np.zeros(2, np.float32))
+    bad = a.copy()
+    bad[1] = np.nan
+    with pytest.raises(GridError, match="device 1 has Q = NaN"):
+        env.step(bad)
+    with pytest.raises(GridError, match="shape"):
+        env.step(np.zeros((1,) + a.shape))
+    env.step(a)  # still usable
+
+
+def test_bad_arguments():
+    with pytest.raises(GridError, match="unknown base `opt`"):
+        rdrl_grid.VoltVarEnv(days=1, bases=["opt"])
+    env = rdrl_grid.VoltVarEnv(days=1)
+    with pytest.raises(GridError, match="before reset"):
+        env.base_action("droop")
+    env.reset(seed=0)
+    with pytest.raises(GridError, match="unknown base `opt`"):
+        env.base_action("opt")
+    with pytest.raises(GridError, match="env.days"):
+        rdrl_grid.VoltVarEnv(days=0)
+    with pytest.raises(GridError, match="c_v"):
+        rdrl_grid.VoltVarEnv(days=1, c_v=-1.0)
+    with pytest.raises(GridError, match="noise and gen_scale_mw"):
+        rdrl_grid.VoltVarEnv(days=1, noise=0.1)
+    with pytest.raises(GridError, match="seed"):
+        rdrl_grid.VoltVarEnv(days=1, seed=-1)
+    with pytest.raises(GridError, match="droop"):
+        rdrl_grid.VoltVarEnv(days=1, droop_curve={"v_pu": [1.0, 0.9, 1.0, 1.1], "q_per_s": [0.4, 0, 0, -0.4]})
+    with pytest.raises(GridError, match="rx_scale applies only"):
+        rdrl_grid.opf("case33bw", rx_scale=1.5)
+    with pytest.raises(GridError, match="model `exact`"):
+        rdrl_grid.opf("case33bw", model="exact")
+    with pytest.raises(GridError, match="load_multiplier"):
+        rdrl_grid.opf("case33bw", {"load_multiplier": [1.0] * 5, "der_p_mw": [0.0] * 3})
+    with pytest.raises(GridError, match="load_multiplier has 5 values"):
+        rdrl_grid.powerflow("case33bw", load_multiplier=[1.0] * 5)
+    with pytest.raises(GridError, match="tolerance"):
+        rdrl_grid.powerflow("case33bw", tolerance=1.0)
+    with pytest.raises(GridError, match="scale"):
+        rdrl_grid.ResidualWrapper(rdrl_grid.VoltVarEnv(days=1), scale=0.0)
+    with pytest.raises(GridError, match="num_envs"):
+        rdrl_grid.VoltVarVectorEnv(0, days=1)
+    with pytest.raises(GridError, match="autoreset_mode"):
+        rdrl_grid.VoltVarVectorEnv(2, days=1, autoreset_mode="sometimes")
+    venv = rdrl_grid.VoltVarVectorEnv(2, days=1)
+    venv.reset(seed=0)
+    with pytest.raises(GridError, match=r"shape \[3, \d+\]"):
+        venv.step(np.zeros((3, venv.single_action_space.shape[0]), np.float32))
+
+
+def test_power_flow_failure_explains(tmp_path):
+    with pytest.raises(GridError, match="no power flow"):
+        rdrl_grid.powerflow("case33bw", load_multiplier=[40.0] * 33)
