@@ -5,7 +5,9 @@ gymnasium.make, and the Rust-threaded VoltVarVectorEnv for N = 1, 8, 64.
 
 Each figure is the median of --repeats timed runs of about --seconds each, on random
 actions in the box drawn beforehand (one AC power flow for the reward and one for the
-next observation per step, as in training)."""
+next observation per step, as in training; a jump across the box costs Newton more
+iterations than the small moves of a trained policy), and for the single environment
+also on a constant action (the devices at zero: the fewest iterations)."""
 
 import argparse
 import os
@@ -32,11 +34,13 @@ def timed(fn, seconds, repeats):
     return statistics.median(rates)
 
 
-def single_rate(env, seconds, repeats, chunk=1000):
+def single_rate(env, seconds, repeats, chunk=1000, random=True):
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     lo, hi = env.action_space.low, env.action_space.high
     acts = rng.uniform(lo, hi, (chunk,) + lo.shape).astype(np.float32)
+    if not random:
+        acts[:] = 0.0
     step = env.step
 
     def run():
@@ -80,6 +84,8 @@ def main():
     env = rdrl_grid.VoltVarEnv(args.case, days=300)
     r = single_rate(env, args.seconds, args.repeats)
     print(f"| VoltVarEnv.step, base actions off | {r:,.0f} | {1e6 / r:.1f} |")
+    r = single_rate(env, args.seconds, args.repeats, random=False)
+    print(f"| VoltVarEnv.step, base actions off, constant action | {r:,.0f} | {1e6 / r:.1f} |")
     env = gym.make("rdrl_grid/VoltVar-v0", case=args.case, days=300)
     r = single_rate(env, args.seconds, args.repeats)
     print(f"| gymnasium.make(\"rdrl_grid/VoltVar-v0\").step | {r:,.0f} | {1e6 / r:.1f} |")

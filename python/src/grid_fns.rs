@@ -67,7 +67,10 @@ pub fn powerflow<'py>(
     let mut pf = PowerFlow::new(&net).map_err(|e| from(&e))?;
     let started = Instant::now();
     let sol = py.detach(|| pf.solve_cold(&inj, &opts)).map_err(|e| {
-        let why = vvc::pf::explain_failure(&net, &opts, &e);
+        let why = match &load_multiplier {
+            None => vvc::pf::explain_failure(&net, &opts, &e),
+            Some(_) => "the scaled loads may be more than the network can carry".into(),
+        };
         err(format!(
             "{}: no power flow at these loads; {why}: {}",
             net.source,

@@ -7,7 +7,7 @@ use rdrl::{BaseInput, BasePolicy, Environment};
 use serde::Deserialize;
 use vvc::device::parse_devices;
 use vvc::environment::{DroopBase, ModelBase, VoltVarCurve, VvcEnv};
-use vvc::experiment::{Method, RunConfig, RunInputs};
+use vvc::experiment::{Method, RunConfig, RunError, RunInputs};
 use vvc::profile::ScenarioConfig;
 
 use crate::env::{Factory, GymEnv, Info, Spec, Transition, Value};
@@ -57,6 +57,15 @@ fn base_index(name: &str) -> Result<usize, String> {
     })
 }
 
+/// The message of a run error without the run's name (which the runner makes up from
+/// the configuration and a Python user never chose).
+fn run_message(e: RunError) -> String {
+    match e {
+        RunError::Config { message, .. } | RunError::Setup { message, .. } => message,
+        other => message(&other),
+    }
+}
+
 /// The factory of a configuration: the inputs are loaded and checked once, here.
 pub fn factory(config_json: &str) -> Result<Factory, String> {
     let args: Args = serde_json::from_str(config_json).map_err(|e| e.to_string())?;
@@ -96,7 +105,7 @@ pub fn factory(config_json: &str) -> Result<Factory, String> {
         }
         _ => return Err("droop_v_pu and droop_q_per_s go together: give both or neither".into()),
     };
-    let inputs = Arc::new(RunInputs::load(&cfg).map_err(|e| message(&e))?);
+    let inputs = Arc::new(RunInputs::load(&cfg).map_err(run_message)?);
     // The bases are built now, so that a bad one fails at construction.
     for &b in &info_bases {
         build_base(&inputs, b, curve)?;
@@ -142,10 +151,10 @@ fn build_base(
             } else {
                 Method::Ambo
             };
-            let policy = inputs.model_based_policy(method).map_err(|e| message(&e))?;
+            let policy = inputs.model_based_policy(method).map_err(run_message)?;
             Base::Model(Box::new(ModelBase::new(policy, None)))
         }
-        _ => Base::Droop(inputs.droop_base(curve).map_err(|e| message(&e))?),
+        _ => Base::Droop(inputs.droop_base(curve).map_err(run_message)?),
     })
 }
 

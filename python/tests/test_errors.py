@@ -13,13 +13,12 @@ def test_grid_error_is_a_value_error():
 
 def test_bad_case_file_names_file_and_line(tmp_path, repo):
     text = (repo / "apps/grid/data/cases/case33bw.m").read_text().splitlines()
-    text.insert(20, "mpc.bus(:, PD) = sqrt(mpc.bus(:, PD));")
+    text.append("mpc.bus(:, PD) = frobnicate(mpc.bus(:, PD));")
     bad = tmp_path / "bad33.m"
     bad.write_text("\n".join(text) + "\n")
     with pytest.raises(GridError) as e:
         rdrl_grid.powerflow(bad)
-    msg = str(e.value)
-    assert "bad33.m" in msg and "21" in msg
+    assert f"bad33.m:{len(text)}:" in str(e.value) and "`frobnicate(…)` is not a known function" in str(e.value)
     with pytest.raises(GridError, match="bad33.m"):
         rdrl_grid.VoltVarEnv(bad)
 
@@ -102,7 +101,7 @@ def test_bad_arguments():
     env.reset(seed=0)
     with pytest.raises(GridError, match="unknown base `opt`"):
         env.base_action("opt")
-    with pytest.raises(GridError, match="env.days"):
+    with pytest.raises(GridError, match=r"^env\.days = 0 must be in 1\.\."):
         rdrl_grid.VoltVarEnv(days=0)
     with pytest.raises(GridError, match="c_v"):
         rdrl_grid.VoltVarEnv(days=1, c_v=-1.0)
@@ -135,5 +134,5 @@ def test_bad_arguments():
 
 
 def test_power_flow_failure_explains(tmp_path):
-    with pytest.raises(GridError, match="no power flow"):
+    with pytest.raises(GridError, match="no power flow at these loads; the scaled loads"):
         rdrl_grid.powerflow("case33bw", load_multiplier=[40.0] * 33)
