@@ -21,7 +21,7 @@ from stable_baselines3 import SAC
 import rdrl_grid
 
 
-def daily(env_fn, act, days):
+def daily(env_fn, act):
     """Mean reward and loss per day of policy `act(obs, info)` on `env_fn()`."""
     env = env_fn()
     obs, info = env.reset(seed=1)
@@ -46,11 +46,17 @@ def main():
         env = rdrl_grid.VoltVarEnv("case33bw", seed=seed, first_day=first_day, days=days)
         return rdrl_grid.ResidualWrapper(env, base="ambo", scale=0.5)
 
+    # The observation is in raw units (voltages vary by hundredths of a p.u.) and a
+    # step's reward is a few hundredths of a MW: normalise the one, scale the other for
+    # SAC's entropy bonus (the test below reports the environment's own reward).
     train = residual_env(0, args.days, args.seed)
+    train = gym.wrappers.NormalizeObservation(train)
+    train = gym.wrappers.TransformReward(train, lambda r: 100.0 * r)
     model = SAC(
         "MlpPolicy",
         train,
         gamma=0.0,
+        ent_coef="auto_0.1",
         learning_starts=960,
         batch_size=256,
         seed=args.seed,
@@ -63,12 +69,20 @@ def main():
 
     first = args.days
     test = dict(first_day=first, days=args.test_days)
-    sac = daily(lambda: residual_env(first, args.test_days, 0),
-                lambda obs, info: model.predict(obs, deterministic=True)[0], args.test_days)
+    normalise = train.env  # the trained statistics, frozen for the test
+    normalise.update_running_mean = False
+
+    def test_env():
+        env = gym.wrappers.NormalizeObservation(residual_env(first, args.test_days, 0))
+        env.obs_rms = normalise.obs_rms
+        env.update_running_mean = False
+        return env
+
+    sac = daily(test_env, lambda obs, info: model.predict(obs, deterministic=True)[0])
     ambo = daily(lambda: rdrl_grid.VoltVarEnv(**test, bases=["ambo"]),
-                 lambda obs, info: info["base_ambo"], args.test_days)
+                 lambda obs, info: info["base_ambo"])
     mbo = daily(lambda: rdrl_grid.VoltVarEnv(**test, bases=["mbo"]),
-                lambda obs, info: info["base_mbo"], args.test_days)
+                lambda obs, info: info["base_mbo"])
     print(f"test days {first}..{first + args.test_days - 1}: reward per day (loss kW per step)")
     for name, (r, loss) in (("MBO", mbo), ("AMBO", ambo), ("SAC residual on AMBO", sac)):
         print(f"  {name:22s} {r:9.4f}  ({loss:.2f} kW)")

@@ -9,6 +9,10 @@ ENVS = {
         "rdrl_grid.volt_var:VoltVarEnv",
         "rdrl_grid.volt_var:VoltVarVectorEnv",
     ),
+    "rdrl_grid/BatteryDispatch-v0": (
+        "rdrl_grid.battery:BatteryDispatchEnv",
+        "rdrl_grid.battery:BatteryDispatchVectorEnv",
+    ),
 }
 
 

@@ -65,8 +65,10 @@ pub trait GymEnv: Send {
     /// The spaces and static facts.
     fn spec(&self) -> Spec;
     /// Starts an episode with scenario seed `seed`; returns the observation and info. The
-    /// result must depend on `seed` alone, not on earlier episodes.
-    fn reset(&mut self, seed: u64) -> Result<(Vec<f32>, Info), String>;
+    /// result must depend on `seed` alone, not on earlier episodes. `explicit` says
+    /// whether the caller chose the seed (`reset(seed=…)`) or it was drawn
+    /// (`reset()`), for an environment whose episodes follow an order.
+    fn reset(&mut self, seed: u64, explicit: bool) -> Result<(Vec<f32>, Info), String>;
     /// One step with `action` (clipped to the bounds; wrong length or non-finite values
     /// are errors).
     fn step(&mut self, action: &[f32]) -> Result<Transition, String>;
@@ -80,13 +82,14 @@ pub trait GymEnv: Send {
 pub type Factory = Box<dyn Fn(u64) -> Result<Box<dyn GymEnv>, String> + Send + Sync>;
 
 /// The kinds of environment, as the Python classes name them.
-pub const KINDS: [&str; 1] = ["volt_var"];
+pub const KINDS: [&str; 2] = ["volt_var", "battery"];
 
 /// The factory of `kind` for the configuration `config_json` (a JSON object of the Python
 /// class's keyword arguments; unknown keys are errors).
 pub fn factory(kind: &str, config_json: &str) -> Result<Factory, String> {
     match kind {
         "volt_var" => crate::volt_var::factory(config_json),
+        "battery" => crate::battery::factory(config_json),
         other => Err(format!(
             "unknown environment kind `{other}`; known: {}",
             KINDS.join(", ")
@@ -132,7 +135,7 @@ impl Slot {
             None if self.started => splitmix64(self.seed),
             None => self.seed,
         };
-        let out = self.env.reset(self.seed)?;
+        let out = self.env.reset(self.seed, seed.is_some())?;
         self.started = true;
         self.ended = false;
         Ok(out)

@@ -11,6 +11,7 @@
 //! Adding an environment is one module implementing [`env::GymEnv`] and one line in
 //! [`env::factory`].
 
+mod battery;
 mod env;
 mod error;
 mod grid_fns;

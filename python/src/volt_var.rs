@@ -253,7 +253,7 @@ impl GymEnv for VoltVar {
         }
     }
 
-    fn reset(&mut self, seed: u64) -> Result<(Vec<f32>, Info), String> {
+    fn reset(&mut self, seed: u64, _explicit: bool) -> Result<(Vec<f32>, Info), String> {
         self.env.forget_warm_start();
         self.obs = self.env.reset(Some(seed)).map_err(|e| message(&e))?;
         self.cached = [None, None, None];
