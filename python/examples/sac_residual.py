@@ -5,8 +5,9 @@
 
 The agent sees (state, AMBO's action) and outputs u in [-1, 1]^m; the feeder executes
 clip(a_AMBO + 0.5 (q_max - q_min) / 2 u): RDRL with lambda = 0.5, as in the paper, on
-gymnasium's interface. gamma = 0 as in the paper (the reward of a step depends on its
-own action; the next state does not). Training plays days 0..days-1 of the profile,
+gymnasium's interface, with the paper's settings (gamma = 0: a step's reward depends on
+its own action, and the next state does not; 512 x 512 networks, 4 updates of 128
+samples per step from step 960, the actor starting at the base). Training plays days 0..days-1 of the profile,
 the test plays the days after them with the deterministic policy, beside AMBO and MBO
 on the same scenarios.
 """
@@ -16,6 +17,7 @@ import time
 
 import gymnasium as gym
 import numpy as np
+import torch
 from stable_baselines3 import SAC
 
 import rdrl_grid
@@ -46,22 +48,28 @@ def main():
         env = rdrl_grid.VoltVarEnv("case33bw", seed=seed, first_day=first_day, days=days)
         return rdrl_grid.ResidualWrapper(env, base="ambo", scale=0.5)
 
-    # The observation is in raw units (voltages vary by hundredths of a p.u.) and a
-    # step's reward is a few hundredths of a MW: normalise the one, scale the other for
-    # SAC's entropy bonus (the test below reports the environment's own reward).
-    train = residual_env(0, args.days, args.seed)
-    train = gym.wrappers.NormalizeObservation(train)
-    train = gym.wrappers.TransformReward(train, lambda r: 100.0 * r)
+    # The observation is in raw units (voltages vary by hundredths of a p.u.): normalise
+    # it with running statistics, as rdrl's SAC does.
+    train = gym.wrappers.NormalizeObservation(residual_env(0, args.days, args.seed))
+    # The paper's settings (rdrl's SacConfig::rdrl_paper, TrainConfig::rdrl_paper).
     model = SAC(
         "MlpPolicy",
         train,
         gamma=0.0,
-        ent_coef="auto_0.1",
+        learning_rate=3e-4,
+        policy_kwargs=dict(net_arch=[512, 512]),
         learning_starts=960,
-        batch_size=256,
+        gradient_steps=4,
+        batch_size=128,
+        buffer_size=30_000,
         seed=args.seed,
         verbose=0,
     )
+    # Start at the base: the actor's mean layer near zero, so tanh(mu) = 0 and the first
+    # deterministic actions are AMBO's (rdrl's actor_last_layer_init).
+    with torch.no_grad():
+        model.actor.mu.weight.uniform_(-1e-3, 1e-3)
+        model.actor.mu.bias.zero_()
     t0 = time.perf_counter()
     model.learn(total_timesteps=96 * args.days)
     wall = time.perf_counter() - t0
@@ -69,7 +77,7 @@ def main():
 
     first = args.days
     test = dict(first_day=first, days=args.test_days)
-    normalise = train.env  # the trained statistics, frozen for the test
+    normalise = train  # the trained statistics, frozen for the test
     normalise.update_running_mean = False
 
     def test_env():
