@@ -115,6 +115,8 @@ struct Slot {
     started: bool,
     /// Whether the current episode has ended (terminated or truncated).
     ended: bool,
+    /// Whether the vector form resets this environment at its next step (`NextStep`).
+    pending: bool,
 }
 
 impl Slot {
@@ -124,6 +126,7 @@ impl Slot {
             seed,
             started: false,
             ended: false,
+            pending: false,
         }
     }
 
@@ -138,6 +141,7 @@ impl Slot {
         let out = self.env.reset(self.seed, seed.is_some())?;
         self.started = true;
         self.ended = false;
+        self.pending = false;
         Ok(out)
     }
 
@@ -395,8 +399,8 @@ struct Outcome {
 #[pyclass(module = "rdrl_grid._core")]
 pub struct CoreVectorEnv {
     slots: Mutex<Vec<Slot>>,
-    /// Environments whose episode ended at the last step (reset at the next, `NextStep`).
-    pending: Mutex<Vec<bool>>,
+    /// How many.
+    n: usize,
     spec: Spec,
     mode: Autoreset,
     pool: Option<rayon::ThreadPool>,
@@ -477,7 +481,7 @@ impl CoreVectorEnv {
             None
         };
         Ok(CoreVectorEnv {
-            pending: Mutex::new(vec![false; slots.len()]),
+            n: slots.len(),
             slots: Mutex::new(slots),
             spec,
             mode,
@@ -501,7 +505,7 @@ impl CoreVectorEnv {
         seeds: Vec<Option<u64>>,
         mask: Option<Vec<bool>>,
     ) -> PyResult<(Bound<'py, numpy::PyArray2<f32>>, Bound<'py, PyDict>)> {
-        let n = self.spec_len()?;
+        let n = self.n;
         if seeds.len() != n || mask.as_ref().is_some_and(|m| m.len() != n) {
             return Err(err(format!(
                 "reset: {} seeds and {} mask entries for {n} environments",
@@ -519,17 +523,6 @@ impl CoreVectorEnv {
                 s.reset(seeds_ref[i]).map(Some)
             })
         })?;
-        {
-            let mut pending = self
-                .pending
-                .lock()
-                .map_err(|_| err("the environments are unusable: a thread panicked in one"))?;
-            for (p, o) in pending.iter_mut().zip(&out) {
-                if o.is_some() {
-                    *p = false;
-                }
-            }
-        }
         let d = self.spec.obs_dim;
         let mut obs = Array2::<f32>::zeros((n, d));
         for (i, o) in out.iter().enumerate() {
@@ -550,7 +543,7 @@ impl CoreVectorEnv {
         py: Python<'py>,
         actions: PyReadonlyArray2<'py, f32>,
     ) -> PyResult<Bound<'py, pyo3::types::PyTuple>> {
-        let n = self.spec_len()?;
+        let n = self.n;
         let m = self.spec.act_lo.len();
         let view = actions.as_array();
         let shape = view.shape();
@@ -560,16 +553,11 @@ impl CoreVectorEnv {
             )));
         }
         let flat: Vec<f32> = view.iter().copied().collect();
-        let mut pending = self
-            .pending
-            .lock()
-            .map_err(|_| err("the environments are unusable: a thread panicked in one"))?
-            .clone();
         let mode = self.mode;
-        let (flat_ref, pending_ref) = (&flat, &pending);
+        let flat_ref = &flat;
         let out = py.detach(|| {
             self.run(|i, s| {
-                if mode == Autoreset::NextStep && pending_ref[i] {
+                if s.pending {
                     let (obs, info) = s.reset(None)?;
                     return Ok(Outcome {
                         obs,
@@ -582,6 +570,7 @@ impl CoreVectorEnv {
                 }
                 let t = s.step(&flat_ref[i * m..(i + 1) * m])?;
                 let done = t.terminated || t.truncated;
+                s.pending = mode == Autoreset::NextStep && done;
                 if mode == Autoreset::SameStep && done {
                     let (obs, info) = s.reset(None)?;
                     return Ok(Outcome {
@@ -603,13 +592,6 @@ impl CoreVectorEnv {
                 })
             })
         })?;
-        for (p, o) in pending.iter_mut().zip(&out) {
-            *p = mode == Autoreset::NextStep && (o.terminated || o.truncated);
-        }
-        *self
-            .pending
-            .lock()
-            .map_err(|_| err("the environments are unusable: a thread panicked in one"))? = pending;
         let d = self.spec.obs_dim;
         let mut obs = Array2::<f32>::zeros((n, d));
         for (i, o) in out.iter().enumerate() {
@@ -661,7 +643,7 @@ impl CoreVectorEnv {
         py: Python<'py>,
         name: &str,
     ) -> PyResult<Bound<'py, numpy::PyArray2<f32>>> {
-        let n = self.spec_len()?;
+        let n = self.n;
         let m = self.spec.act_lo.len();
         let out = py.detach(|| {
             self.run(|_, s| {
@@ -688,15 +670,5 @@ impl CoreVectorEnv {
             .get(index)
             .ok_or_else(|| err(format!("no environment {index} of {}", slots.len())))?;
         info_to_py(py, &slot.env.state())
-    }
-}
-
-impl CoreVectorEnv {
-    fn spec_len(&self) -> PyResult<usize> {
-        Ok(self
-            .pending
-            .lock()
-            .map_err(|_| err("the environments are unusable: a thread panicked in one"))?
-            .len())
     }
 }
