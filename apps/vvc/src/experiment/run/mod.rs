@@ -37,7 +37,7 @@ use super::config::{BaseKind, Method, RunConfig};
 use super::provenance::{Provenance, FORMAT_VERSION};
 use crate::case::load_case;
 use crate::device::{paper_default_devices, DeviceSet};
-use crate::environment::{reward_total, ActionTable, DroopBase, ModelBase, VvcEnv};
+use crate::environment::{reward_total, ActionTable, DroopBase, ModelBase, VoltVarCurve, VvcEnv};
 use crate::network::Network;
 use crate::opf::{paper_rx_scale, ModelBasedPolicy, PolicyModel};
 use crate::profile::{Profile, ScenarioConfig, STEPS_PER_DAY};
@@ -138,6 +138,89 @@ impl<'a> RunContext<'a> {
 /// The run key of `cfg` (see [`key`]: the hash of what its numbers depend on).
 pub fn run_key(cfg: &RunConfig) -> Result<String, RunError> {
     Ok(resolve(cfg)?.provenance.run_key)
+}
+
+/// The inputs of a configuration, loaded and resolved exactly as [`run`] resolves them
+/// (validation, the paper's devices, scenario settings and AMBO factor for an embedded
+/// feeder), for code that plays the environment outside the runner, such as the Python
+/// package. Nothing is read from or written to a run folder.
+pub struct RunInputs {
+    /// The accurate network.
+    pub net: Network,
+    /// The devices on it.
+    pub devices: DeviceSet,
+    /// The load/generation profile.
+    pub profile: Arc<Profile>,
+    /// The configuration with every default filled in.
+    pub resolved: RunConfig,
+}
+
+impl RunInputs {
+    /// Loads and resolves the inputs of `cfg` (its method only decides which defaults
+    /// are filled in, as for a run).
+    pub fn load(cfg: &RunConfig) -> Result<RunInputs, RunError> {
+        let r = resolve(cfg)?;
+        Ok(RunInputs {
+            net: r.net,
+            devices: r.devices,
+            profile: r.profile,
+            resolved: r.cfg,
+        })
+    }
+
+    /// The environment of a run of this configuration (its seed, days and scenarios).
+    pub fn env(&self) -> Result<VvcEnv, crate::environment::EnvError> {
+        let cfg = &self.resolved;
+        VvcEnv::new(
+            &self.net,
+            &self.devices,
+            &cfg.opf,
+            Arc::clone(&self.profile),
+            &cfg.env,
+            cfg.seed,
+        )
+    }
+
+    /// The model-based policy of `method` (`Mbo` or `Ambo`) as a run's action table
+    /// computes it: the OPF on the accurate network, or on the one with r and x scaled
+    /// by the resolved `opf.rx_scale`.
+    pub fn model_based_policy(&self, method: Method) -> Result<ModelBasedPolicy, RunError> {
+        let cfg = &self.resolved;
+        let config_err = |message: String| RunError::Config {
+            run: cfg.name(),
+            message,
+        };
+        let model = match method {
+            Method::Mbo => PolicyModel::Accurate,
+            Method::Ambo => PolicyModel::Approximate {
+                rx_scale: cfg.opf.rx_scale.ok_or_else(|| {
+                    config_err("AMBO needs opf.rx_scale (the embedded feeders have the paper's; give it for any other case)".into())
+                })?,
+            },
+            other => {
+                return Err(config_err(format!(
+                    "{} is not a model-based method (mbo or ambo)",
+                    other.label()
+                )))
+            }
+        };
+        ModelBasedPolicy::new(&self.net, &self.devices, model, &cfg.opf).map_err(|e| {
+            RunError::Setup {
+                run: cfg.name(),
+                message: e.to_string(),
+            }
+        })
+    }
+
+    /// The droop base with `curve` (IEEE 1547 Category B for `None`).
+    pub fn droop_base(&self, curve: Option<VoltVarCurve>) -> Result<DroopBase, RunError> {
+        DroopBase::new(curve.unwrap_or_default(), self.net.n_bus(), &self.devices).map_err(
+            |message| RunError::Config {
+                run: self.resolved.name(),
+                message,
+            },
+        )
+    }
 }
 
 /// Runs `cfg` (or returns its stored summary if it already finished): resolve (its key
