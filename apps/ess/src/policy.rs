@@ -57,6 +57,20 @@ pub enum PolicyError {
 /// The dispatch problem of the task on `net`: the fleet's sites, the band penalised at
 /// the battery buses with RL-ADN's weight.
 pub fn dispatcher(net: &Network, fleet: &Fleet) -> Result<Dispatcher, PolicyError> {
+    dispatcher_with_penalty(net, fleet, PENALTY)
+}
+
+/// Penalty of [`Method::OracleBand`](crate::experiment::Method::OracleBand), per p.u. outside
+/// the band per battery bus per step: a hundred times RL-ADN's, so that no saving pays for
+/// a violation the batteries can avoid.
+pub const BAND_PENALTY: f64 = 100.0 * PENALTY;
+
+/// [`dispatcher`] with another band penalty `c_v`.
+pub fn dispatcher_with_penalty(
+    net: &Network,
+    fleet: &Fleet,
+    penalty_per_pu: f64,
+) -> Result<Dispatcher, PolicyError> {
     let sites = fleet.sites(net).map_err(PolicyError::Setup)?;
     let watched = sites.iter().map(|s| s.bus).collect();
     let spec = DispatchSpec {
@@ -65,7 +79,7 @@ pub fn dispatcher(net: &Network, fleet: &Fleet) -> Result<Dispatcher, PolicyErro
         v_min_pu: 1.0 - BAND,
         v_max_pu: 1.0 + BAND,
         watched,
-        penalty_per_pu: PENALTY,
+        penalty_per_pu,
     };
     Dispatcher::new(net, spec).map_err(|e| PolicyError::Setup(e.to_string()))
 }

@@ -8,6 +8,9 @@ use serde::{Deserialize, Serialize};
 pub enum Method {
     /// Perfect-foresight branch-flow SOCP, played through the AC environment.
     Oracle,
+    /// The same oracle holding the voltage band (its penalty a hundred times the reward's):
+    /// what a dispatch without violations can save.
+    OracleBand,
     /// The LinDistFlow MPC on the training-mean forecast.
     Mpc,
     /// SAC alone over the whole action box.
@@ -23,6 +26,7 @@ impl Method {
     pub fn name(self) -> &'static str {
         match self {
             Method::Oracle => "oracle",
+            Method::OracleBand => "oracle-band",
             Method::Mpc => "mpc",
             Method::Sac => "sac",
             Method::Rdrl => "rdrl",

@@ -36,6 +36,8 @@ pub struct FinishedRun {
     pub summary: RunSummary,
     /// Its learning curve (learning runs).
     pub curve: Vec<CurvePoint>,
+    /// The lowest battery-bus voltage over its evaluation days, p.u.
+    pub v_min_pu: f64,
 }
 
 /// Every finished run in `out` (folders with a manifest that checks out; others are
@@ -84,7 +86,19 @@ pub fn read_runs(out: &Path) -> Result<(Vec<FinishedRun>, Vec<String>), ReportEr
             Err(e) if e.is_not_found() => Vec::new(),
             Err(e) => return Err(e.into()),
         };
-        found.push(FinishedRun { summary, curve });
+        let days = runs::io::read_file(&dir.join("days.csv"))?;
+        let v_min_pu = csv::Reader::from_reader(days.as_slice())
+            .deserialize()
+            .collect::<Result<Vec<crate::evaluate::DayResult>, _>>()
+            .map_err(|e| ReportError::Run(format!("{shown}/days.csv: {e}")))?
+            .iter()
+            .map(|d| d.v_min_pu)
+            .fold(f64::INFINITY, f64::min);
+        found.push(FinishedRun {
+            summary,
+            curve,
+            v_min_pu,
+        });
     }
     Ok((found, skipped))
 }
@@ -124,11 +138,12 @@ pub fn write_report(out: &Path, runs: &[FinishedRun]) -> Result<String, ReportEr
         .find(|r| r.summary.config.raw().method == Method::Mpc)
         .map(|r| r.summary.saving_eur);
     let mut groups: BTreeMap<(Method, String), Vec<&RunSummary>> = BTreeMap::new();
+    let mut lowest: BTreeMap<(Method, String), f64> = BTreeMap::new();
     for r in &test {
-        groups
-            .entry((r.summary.config.raw().method, label(&r.summary)))
-            .or_default()
-            .push(&r.summary);
+        let key = (r.summary.config.raw().method, label(&r.summary));
+        let v = lowest.entry(key.clone()).or_insert(f64::INFINITY);
+        *v = v.min(r.v_min_pu);
+        groups.entry(key).or_default().push(&r.summary);
     }
     let days = test.first().map_or(0, |r| r.summary.days);
     let mut md = String::new();
@@ -141,13 +156,17 @@ pub fn write_report(out: &Path, runs: &[FinishedRun]) -> Result<String, ReportEr
         "{days} test days. Saving: Σ over the test days of ρ Δt (P⁰ − P) at the substation (€), mean ± std over seeds. \
          Share: of the oracle's saving. Gap closed: (saving − MPC's) / (oracle's − MPC's) for the residual methods, \
          saving / oracle's for the others (their own gap is the whole saving). Violations: steps with a battery bus \
-         outside [0.95, 1.05] p.u. (summed over the test days) and days with any.\n"
+         outside [0.95, 1.05] p.u. (summed over the test days, counted strictly: a voltage on the band's edge to the solver's \
+         tolerance counts), days with any, and the lowest battery-bus voltage of any seed.\n"
     );
     let _ = writeln!(
         md,
-        "| method | seeds | saving (€) | share of oracle | gap closed | penalty | violation steps | violation days | energy moved (MWh) | train steps/s |"
+        "| method | seeds | saving (€) | share of oracle | gap closed | penalty | violation steps | violation days | lowest V (p.u.) | energy moved (MWh) | train steps/s |"
     );
-    let _ = writeln!(md, "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    let _ = writeln!(
+        md,
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
+    );
     for ((method, name), runs) in &groups {
         let f =
             |g: fn(&RunSummary) -> f64| mean_std(&runs.iter().map(|s| g(s)).collect::<Vec<_>>());
@@ -177,8 +196,9 @@ pub fn write_report(out: &Path, runs: &[FinishedRun]) -> Result<String, ReportEr
         };
         let _ = writeln!(
             md,
-            "| {name} | {} | {saving:.1} ± {sd:.1} | {share} | {closed} | {pen:.2} | {vs:.1} | {vd:.1} | {mwh:.1} | {rate} |",
-            runs.len()
+            "| {name} | {} | {saving:.1} ± {sd:.1} | {share} | {closed} | {pen:.2} | {vs:.1} | {vd:.1} | {:.4} | {mwh:.1} | {rate} |",
+            runs.len(),
+            lowest[&(*method, name.clone())]
         );
     }
     let sweep: Vec<&RunSummary> = runs

@@ -30,7 +30,7 @@ use crate::data::{feeder, Series, SLOTS};
 use crate::env::{DayOrder, EssEnv};
 use crate::evaluate::{play_day, play_days, DayResult, RolloutError};
 use crate::fleet::Fleet;
-use crate::policy::{dispatcher, oracle_plan, Forecast, Mpc, PlanPolicy, PolicyError};
+use crate::policy::{dispatcher_with_penalty, oracle_plan, Forecast, Mpc, PlanPolicy, PolicyError};
 
 /// Version of the run files; part of every run key.
 pub const FORMAT: u32 = 1;
@@ -314,9 +314,13 @@ pub fn run(cfg: &RunConfig, world: &World, ctx: &RunContext<'_>) -> Result<RunSu
     };
     let mut files: Vec<&str> = REQUIRED.to_vec();
     let (rows, exactness, earlier_wall, rate) = match cfg.raw().method {
-        Method::Oracle => {
+        Method::Oracle | Method::OracleBand => {
+            let penalty = match cfg.raw().method {
+                Method::Oracle => crate::env::PENALTY,
+                _ => crate::policy::BAND_PENALTY,
+            };
             let (rows, gaps) =
-                run_oracle(world, &mut env, &days).map_err(|e| fail(e.to_string()))?;
+                run_oracle(world, &mut env, &days, penalty).map_err(|e| fail(e.to_string()))?;
             (rows, Some(gaps), 0.0, None)
         }
         Method::Mpc => {
@@ -380,8 +384,10 @@ fn run_oracle(
     world: &World,
     env: &mut EssEnv,
     days: &[usize],
+    penalty_per_pu: f64,
 ) -> Result<(Vec<DayResult>, (f64, f64)), RunError> {
-    let disp = dispatcher(&world.net, &world.fleet).map_err(|e| setup_err("oracle", e))?;
+    let disp = dispatcher_with_penalty(&world.net, &world.fleet, penalty_per_pu)
+        .map_err(|e| setup_err("oracle", e))?;
     let (mut rows, mut cone, mut v_gap) = (Vec::new(), 0.0f64, 0.0f64);
     for &d in days {
         let plan = oracle_plan(&disp, &world.series, &world.fleet, d)

@@ -55,6 +55,7 @@ struct RunArgs {
 #[derive(Copy, Clone, ValueEnum)]
 enum MethodArg {
     Oracle,
+    OracleBand,
     Mpc,
     Sac,
     Rdrl,
@@ -151,6 +152,7 @@ fn context<'a>(
 fn train(args: TrainArgs) -> Result<()> {
     let method = match args.method {
         MethodArg::Oracle => Method::Oracle,
+        MethodArg::OracleBand => Method::OracleBand,
         MethodArg::Mpc => Method::Mpc,
         MethodArg::Sac => Method::Sac,
         MethodArg::Rdrl => Method::Rdrl,
