@@ -226,14 +226,19 @@ impl Reproduction {
                     r.method = Method::Brdrl;
                     r.first_lambda = r.lambda;
                     r.lambda = Some(second);
+                    // Only the day count differs from the first stage's settings, so that
+                    // `first_stage()` names the RDRL run this one builds on.
                     if let Some(l) = r.learning.as_mut() {
                         if l.days != second_days {
                             r.first_days = Some(l.days);
                             l.days = second_days;
-                            l.eval_every_days = l.eval_every_days.min((second_days / 2).max(1));
                         }
                     }
-                    RunConfig::new(r)
+                    let cfg = RunConfig::new(r)?;
+                    if cfg.first_stage().as_ref() != Some(&first.config) {
+                        return Err(format!("{} would not build on {}", cfg.name(), first.name));
+                    }
+                    Ok(cfg)
                 }),
             });
         }
@@ -333,5 +338,78 @@ impl Reproduction {
                 _ => None,
             })
             .collect())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn each_boosted_run_builds_on_the_rdrl_run_of_its_seed() {
+        for preset in [Preset::quick(), Preset::full()] {
+            let repro = Reproduction::new(&preset).unwrap();
+            let rdrl = repro
+                .tasks
+                .iter()
+                .position(|t| t.label.starts_with("rdrl-l<"))
+                .unwrap();
+            let sweep: Vec<RunSummary> = Vec::new();
+            assert!(
+                repro.tasks[rdrl].config_given(&sweep).is_err(),
+                "no sweep, no λ"
+            );
+            let first = RunConfig::new(RawRun {
+                lambda: Some(preset.sweep_lambdas[0]),
+                ..repro.tasks[rdrl]
+                    .config_given(&[summary_of(
+                        RunConfig::new(RawRun {
+                            method: Method::Rdrl,
+                            seed: 0,
+                            lambda: Some(preset.sweep_lambdas[0]),
+                            first_lambda: None,
+                            first_days: None,
+                            learning: Some(preset.learning.clone()),
+                            eval: EvalSet::Validation,
+                            eval_limit: None,
+                        })
+                        .unwrap(),
+                    )])
+                    .unwrap()
+                    .raw()
+                    .clone()
+            })
+            .unwrap();
+            let brdrl = repro
+                .tasks
+                .iter()
+                .position(|t| t.deps == vec![rdrl])
+                .unwrap();
+            let boosted = repro.tasks[brdrl]
+                .config_given(&[summary_of(first.clone())])
+                .unwrap();
+            assert_eq!(boosted.first_stage(), Some(first));
+            assert_eq!(
+                boosted.raw().learning.as_ref().unwrap().days,
+                preset.second_days
+            );
+        }
+    }
+
+    fn summary_of(config: RunConfig) -> RunSummary {
+        RunSummary {
+            name: config.name(),
+            config,
+            days: 1,
+            saving_eur: 1.0,
+            voltage_penalty: 0.0,
+            violation_steps: 0,
+            violation_days: 0,
+            energy_moved_mwh: 0.0,
+            exactness: None,
+            wall_s: 0.0,
+            train_steps_per_s: None,
+            code: super::super::run::code_identity(),
+        }
     }
 }
