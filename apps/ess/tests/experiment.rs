@@ -185,3 +185,26 @@ fn a_boosted_run_needs_its_first_stage_and_a_foreign_folder_is_left_alone() {
     assert_eq!(before, after);
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// The first lines of a committed `days.csv` (header and `k` days).
+fn committed_days(run: &str, k: usize) -> String {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../results/ess")
+        .join(run)
+        .join("days.csv");
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    text.lines().take(k + 1).map(|l| format!("{l}\n")).collect()
+}
+
+#[test]
+fn the_committed_mpc_and_oracle_days_are_recomputed_byte_for_byte() {
+    let world = World::embedded().unwrap();
+    let out = temp("golden");
+    for (method, run_name) in [(Method::Mpc, "mpc"), (Method::Oracle, "oracle")] {
+        let cfg = tiny(method, None);
+        run(&cfg, &world, &RunContext::quiet(&out)).unwrap();
+        let mine = std::fs::read_to_string(out.join(cfg.name()).join("days.csv")).unwrap();
+        assert_eq!(mine, committed_days(run_name, 2), "{run_name}");
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}
