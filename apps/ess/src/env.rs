@@ -340,8 +340,10 @@ impl Environment for EssEnv {
             return Err(EssError::Action(action.to_vec(), m));
         }
         let (day, slot) = (self.context.day, self.context.slot);
-        if slot >= SLOTS {
-            return Err(EssError::Setup("the day is over: reset first".into()));
+        if slot >= SLOTS || self.baseline.warm.is_empty() {
+            return Err(EssError::Setup(
+                "no day is running (the last one is over, or none started): reset first".into(),
+            ));
         }
         let (lo, hi) = (self.bounds.lo(), self.bounds.hi());
         let power_kw: Vec<f64> = (0..m)

@@ -22,6 +22,8 @@ fn the_state_of_charge_never_leaves_its_limits_whatever_the_action() {
     let (net, series) = setup();
     let pool = series.train.clone();
     let mut env = EssEnv::new(&net, series, Fleet::rl_adn(), pool, DayOrder::Random).unwrap();
+    let e = env.step(&[0.0; 5]).unwrap_err();
+    assert!(e.to_string().contains("reset first"), "{e}");
     let mut rng = SeededRng::seed_from_u64(7);
     env.reset(Some(3)).unwrap();
     for _ in 0..2 * SLOTS {
