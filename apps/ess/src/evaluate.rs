@@ -4,7 +4,7 @@ use rdrl::{BaseInput, BasePolicy, Environment};
 use serde::{Deserialize, Serialize};
 
 use crate::data::{DT_H, SLOTS};
-use crate::env::{EssEnv, EssError, BAND};
+use crate::env::{AcStep, EssEnv, EssError, BAND};
 
 /// One evaluated day.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -43,6 +43,17 @@ pub fn play_day<P: BasePolicy>(
     policy: &mut P,
     day: usize,
 ) -> Result<DayResult, RolloutError> {
+    play_day_observed(env, policy, day, |_, _| {})
+}
+
+/// [`play_day`], telling `on_step` the slot and the AC results of every step (for checks
+/// against a plan, such as the oracle's exactness).
+pub fn play_day_observed<P: BasePolicy>(
+    env: &mut EssEnv,
+    policy: &mut P,
+    day: usize,
+    mut on_step: impl FnMut(usize, &AcStep),
+) -> Result<DayResult, RolloutError> {
     let mut obs = env.start_day(day)?;
     let date = env.series().days[day].date.clone();
     let m = env.action_space().dim();
@@ -67,6 +78,7 @@ pub fn play_day<P: BasePolicy>(
         r.saving_eur += st.reward[0];
         r.voltage_penalty += st.reward[1];
         if let Some(ac) = env.last_step() {
+            on_step(ac.slot, ac);
             let vs: Vec<f64> = env.battery_buses().iter().map(|&b| ac.vm_pu[b]).collect();
             r.v_min_pu = vs.iter().copied().fold(r.v_min_pu, f64::min);
             if vs.iter().any(|v| (1.0 - v).abs() > BAND) {

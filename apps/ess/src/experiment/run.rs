@@ -28,7 +28,7 @@ use runs::{CodeIdentity, FileLock, IoError};
 use super::config::{EvalSet, Learning, Method, RunConfig};
 use crate::data::{feeder, Series, SLOTS};
 use crate::env::{DayOrder, EssEnv};
-use crate::evaluate::{play_day, play_days, DayResult, RolloutError};
+use crate::evaluate::{play_day_observed, play_days, DayResult, RolloutError};
 use crate::fleet::Fleet;
 use crate::policy::{dispatcher_with_penalty, oracle_plan, Forecast, Mpc, PlanPolicy, PolicyError};
 
@@ -393,22 +393,14 @@ fn run_oracle(
         let plan = oracle_plan(&disp, &world.series, &world.fleet, d)
             .map_err(|e| setup_err("oracle", e))?;
         cone = cone.max(plan.cone_gap_pu);
-        let mut policy = PlanPolicy::new(&plan);
-        let mut obs = env.start_day(d).map_err(|e| setup_err("oracle", e))?;
-        let mut a = vec![0.0f32; world.fleet.len()];
-        for t in 0..SLOTS {
-            policy
-                .base_action(&BaseInput::from_env(&*env, &obs), &mut a)
-                .map_err(|e| setup_err("oracle", e))?;
-            let st = env.step(&a).map_err(|e| setup_err("oracle", e))?;
-            if let Some(ac) = env.last_step() {
-                for (w, &b) in env.battery_buses().iter().enumerate() {
-                    v_gap = v_gap.max((ac.vm_pu[b] - plan.vm_pu[t][w]).abs());
-                }
+        let buses = env.battery_buses().to_vec();
+        let row = play_day_observed(env, &mut PlanPolicy::new(&plan), d, |t, ac| {
+            for (w, &b) in buses.iter().enumerate() {
+                v_gap = v_gap.max((ac.vm_pu[b] - plan.vm_pu[t][w]).abs());
             }
-            obs = st.obs;
-        }
-        rows.push(play_day(env, &mut policy, d).map_err(|e| setup_err("oracle", e))?);
+        })
+        .map_err(|e| setup_err("oracle", e))?;
+        rows.push(row);
     }
     Ok((rows, (cone, v_gap)))
 }
