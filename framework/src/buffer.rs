@@ -39,7 +39,9 @@ pub enum BufferError {
 pub struct Transition<'a> {
     /// `s`.
     pub obs: &'a [f32],
-    /// `a_b = π_b(s)`.
+    /// What the networks see of `a_b = π_b(s)`: its
+    /// [`BaseView`](crate::residual::BaseView) (the trainer stores the view, so a batch's
+    /// input is the networks' input as it is).
     pub base: &'a [f32],
     /// `u ∈ (−1, 1)^m`.
     pub u: &'a [f32],
@@ -47,7 +49,7 @@ pub struct Transition<'a> {
     pub reward: &'a [f32],
     /// `s'` (ignored when the buffer does not keep next states).
     pub next_obs: &'a [f32],
-    /// `a_b' = π_b(s')` (ignored when the buffer does not keep next states).
+    /// The view of `a_b' = π_b(s')` (ignored when the buffer does not keep next states).
     pub next_base: &'a [f32],
     /// Whether `s'` is terminal (no bootstrapping).
     pub terminated: bool,

@@ -101,8 +101,8 @@ pub use policy::{
     BaseDimError, BaseInput, BasePolicy, ConstantBase, ContextError, FnBase, WithFallback,
 };
 pub use residual::{
-    BoundsFit, PersistActor, Residual, ResidualActor, ResidualError, ResidualMap, StageError,
-    Stochastic,
+    BaseView, BoundsFit, PersistActor, Residual, ResidualActor, ResidualError, ResidualMap,
+    StageError, Stochastic,
 };
 pub use rng::SeededRng;
 pub use sac::{ConfigError, CriticLoss, GaussianActor, Guards, Sac, SacConfig, SacCritics};

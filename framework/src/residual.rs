@@ -1,5 +1,6 @@
-//! Residual actors, the residual map `a_e = clip(a_b + δ ⊙ u)`, and residual stages
-//! that compose into boosting stacks.
+//! Residual actors, the residual map `a_e = clip(a_b + δ ⊙ u)` (or its scaled and
+//! spanning forms, [`BoundsFit`]), what the networks see of the base action
+//! ([`BaseView`]), and residual stages that compose into boosting stacks.
 
 use crate::checkpoint::{Checkpoint, CheckpointError};
 use crate::nn::NnError;
@@ -10,7 +11,8 @@ use rand::RngCore;
 use rand::SeedableRng;
 use std::path::Path;
 
-/// A stochastic tanh-Gaussian policy over `u ∈ (−1, 1)^m` given the input `x = (s, a_b)`:
+/// A stochastic tanh-Gaussian policy over `u ∈ (−1, 1)^m` given the input `x = (s, v(a_b))`
+/// (`v` the map's [`BaseView`] of the base action):
 /// `u = tanh(μ(x) + σ(x) ⊙ ξ)`, `ξ ~ N(0, I)`, with deterministic mode `u = tanh(μ(x))`.
 pub trait ResidualActor {
     /// Input length `n + m` (observation plus base action).
@@ -84,6 +86,40 @@ pub struct ResidualMap {
     lambda: f32,
     delta: Vec<f32>,
     fit: BoundsFit,
+    view: BaseView,
+}
+
+/// What the actor and the critics see of the base action `a_b` in their input
+/// `x = (s, v(a_b))`.
+///
+/// * `Normalized` (the default of [`ResidualMap::new`] and [`ResidualMap::full`]):
+///   `v(a_b) = (a_b − c) / h`, with `c = (lo + hi) / 2` and `h = (hi − lo) / 2` the action
+///   box's centre and half-width, so the base action is in `[−1, 1]` on the box whatever
+///   the action's unit (kW or MW give the same input), on the scale of a normalised
+///   observation.
+/// * `Raw`: `v(a_b) = a_b` in the environment's units. Stages stored before the view
+///   existed read as `Raw` (their serialised form and checkpoints lack the field), so
+///   they keep their meaning; with actions of order one (Mvar in Volt-Var control) the two
+///   differ little, with actions in the hundreds (kW) the base action swamps every other
+///   input of a freshly initialised network.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BaseView {
+    /// The base action in the environment's units.
+    Raw,
+    /// The base action normalised to the action box.
+    #[default]
+    Normalized,
+}
+
+impl BaseView {
+    fn is_raw(&self) -> bool {
+        *self == BaseView::Raw
+    }
+
+    fn raw() -> BaseView {
+        BaseView::Raw
+    }
 }
 
 /// How a residual action meets the step's bounds `[lo_t, hi_t]`.
@@ -97,15 +133,26 @@ pub struct ResidualMap {
 ///   for `u < 0`: each side of the base is scaled into the bounds, so the map is
 ///   continuous, strictly increasing in `u` wherever the bounds leave room, never clips,
 ///   and equals `Clip` when the bounds are wider than `δ` on both sides. For
-///   state-dependent bounds (a state of charge) this keeps the learning signal.
+///   state-dependent bounds (a state of charge) this keeps the learning signal. Its reach
+///   is at most `δ` either side: with `λ ≤ 1` it cannot turn a full-power base action
+///   round (from `hi` it reaches the centre, never `lo`).
+/// * `Span`: `a_e = b + λ u (hi_t − b)` for `u ≥ 0` and `b + λ u (b − lo_t)` for `u < 0`:
+///   each side of the base is stretched onto `[b, hi_t]` and `[lo_t, b]`, so at `λ = 1`
+///   the image is the whole feasible box from any base (`u = ±1` reach `hi_t` and `lo_t`)
+///   and `λ` is the share of that reach. `u = 0` is the base. Use it where the base's
+///   errors can be whole reversals (a battery charging in the hour it should discharge);
+///   use `Clip` or `Scale` where a base is trusted to be near the optimum and the
+///   residual should stay a local correction (Volt-Var's AMBO).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum BoundsFit {
     /// Clip the residual action into the bounds.
     #[default]
     Clip,
-    /// Scale each side of the base into the bounds.
+    /// Scale each side of the base into the bounds, at most `δ` either side.
     Scale,
+    /// Stretch each side of the base onto the bounds (the whole box at `λ = 1`).
+    Span,
 }
 
 impl BoundsFit {
@@ -115,7 +162,8 @@ impl BoundsFit {
 }
 
 /// The serialised form of a [`ResidualMap`] (`δ` follows from the other two; `fit` is
-/// written only when it is not the default, so maps of earlier versions read the same).
+/// written only when it is not `Clip` and `base_view` only when it is not `Raw`, so maps
+/// of earlier versions read as they were meant).
 #[derive(serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawMap {
@@ -123,12 +171,16 @@ struct RawMap {
     lambda: f32,
     #[serde(default, skip_serializing_if = "BoundsFit::is_clip")]
     fit: BoundsFit,
+    #[serde(default = "BaseView::raw", skip_serializing_if = "BaseView::is_raw")]
+    base_view: BaseView,
 }
 
 impl TryFrom<RawMap> for ResidualMap {
     type Error = ResidualError;
     fn try_from(raw: RawMap) -> Result<Self, ResidualError> {
-        Ok(ResidualMap::new(raw.space, raw.lambda)?.with_fit(raw.fit))
+        Ok(ResidualMap::new(raw.space, raw.lambda)?
+            .with_fit(raw.fit)
+            .with_base_view(raw.base_view))
     }
 }
 
@@ -138,12 +190,14 @@ impl From<ResidualMap> for RawMap {
             space: m.space,
             lambda: m.lambda,
             fit: m.fit,
+            base_view: m.view,
         }
     }
 }
 
 impl ResidualMap {
-    /// Builds the map, validating `0 < λ ≤ 1`.
+    /// Builds the map, validating `0 < λ ≤ 1`: `Clip`, with the [`BaseView::Normalized`]
+    /// view of the base action.
     pub fn new(space: BoxSpace, lambda: f32) -> Result<Self, ResidualError> {
         if !(lambda > 0.0 && lambda <= 1.0) {
             return Err(ResidualError::Lambda(lambda));
@@ -154,6 +208,7 @@ impl ResidualMap {
             lambda,
             delta,
             fit: BoundsFit::Clip,
+            view: BaseView::Normalized,
         })
     }
 
@@ -168,8 +223,38 @@ impl ResidualMap {
         self.fit
     }
 
+    /// The same map showing the networks the base action as `view`.
+    pub fn with_base_view(mut self, view: BaseView) -> Self {
+        self.view = view;
+        self
+    }
+
+    /// What the networks see of the base action.
+    pub fn base_view(&self) -> BaseView {
+        self.view
+    }
+
+    /// Appends the networks' view `v(a_b)` of the base action `base` to `out` (see
+    /// [`BaseView`]); `base` has the box's dimension.
+    pub fn view_base_into(&self, base: &[f32], out: &mut Vec<f32>) {
+        match self.view {
+            BaseView::Raw => out.extend_from_slice(base),
+            BaseView::Normalized => {
+                let (lo, hi) = (self.space.lo(), self.space.hi());
+                out.extend(base.iter().enumerate().map(|(i, &b)| {
+                    let h = (hi[i] - lo[i]) / 2.0;
+                    if h > 0.0 {
+                        (b - (lo[i] + hi[i]) / 2.0) / h
+                    } else {
+                        0.0
+                    }
+                }));
+            }
+        }
+    }
+
     /// The map of plain DRL over the whole box (`λ = 1`), to use with
-    /// [`ConstantBase::center`](crate::ConstantBase::center).
+    /// [`ConstantBase::center`](crate::ConstantBase::center) (whose normalised view is 0).
     pub fn full(space: BoxSpace) -> Self {
         let delta = space.half_width();
         Self {
@@ -177,6 +262,7 @@ impl ResidualMap {
             lambda: 1.0,
             delta,
             fit: BoundsFit::Clip,
+            view: BaseView::Normalized,
         }
     }
 
@@ -238,6 +324,21 @@ impl ResidualMap {
                     out[i] = (b + u[i] * self.delta[i].min(room)).clamp(lo[i], hi[i]);
                 }
             }
+            BoundsFit::Span => {
+                // In f64, so that `u = ±1` at `λ = 1` lands on the bound itself and
+                // `u = 0` on the base, both exactly.
+                let lambda = f64::from(self.lambda);
+                for i in 0..out.len() {
+                    let b = f64::from(base[i].clamp(lo[i], hi[i]));
+                    let ui = f64::from(u[i]);
+                    let room = if ui >= 0.0 {
+                        f64::from(hi[i]) - b
+                    } else {
+                        b - f64::from(lo[i])
+                    };
+                    out[i] = ((b + lambda * ui * room) as f32).clamp(lo[i], hi[i]);
+                }
+            }
         }
         Ok(())
     }
@@ -245,6 +346,9 @@ impl ResidualMap {
     fn save_into(&self, ckpt: &mut Checkpoint) -> Result<(), CheckpointError> {
         if !self.fit.is_clip() {
             ckpt.set_meta("stage.fit", &self.fit)?;
+        }
+        if !self.view.is_raw() {
+            ckpt.set_meta("stage.base_view", &self.view)?;
         }
         ckpt.set_meta("stage.lambda", &self.lambda)?;
         ckpt.set_meta("stage.lo", &self.space.lo())?;
@@ -263,10 +367,15 @@ impl ResidualMap {
             Err(CheckpointError::Missing(_)) => BoundsFit::Clip,
             other => other?,
         };
+        let view = match ckpt.meta::<BaseView>("stage.base_view") {
+            Err(CheckpointError::Missing(_)) => BaseView::Raw,
+            other => other?,
+        };
         let space = BoxSpace::new(lo, hi).map_err(|e| bad(e.to_string()))?;
         Ok(Self::new(space, lambda)
             .map_err(|e| bad(e.to_string()))?
-            .with_fit(fit))
+            .with_fit(fit)
+            .with_base_view(view))
     }
 }
 
@@ -381,7 +490,7 @@ impl<B: BasePolicy, A: ResidualActor> Residual<B, A> {
         Ok((&self.a_base, &self.u))
     }
 
-    /// `a_b = π_b(input)` and the actor input `(s, a_b)`.
+    /// `a_b = π_b(input)` and the actor input `(s, v(a_b))`.
     fn prepare(&mut self, input: &BaseInput<'_>) -> Result<(), StageError> {
         let m = self.map.space().dim();
         if input.obs.len() + m != self.actor.input_dim() {
@@ -395,7 +504,7 @@ impl<B: BasePolicy, A: ResidualActor> Residual<B, A> {
             .map_err(|e| StageError::Base(Box::new(e)))?;
         self.input.clear();
         self.input.extend_from_slice(input.obs);
-        self.input.extend_from_slice(&self.a_base);
+        self.map.view_base_into(&self.a_base, &mut self.input);
         Ok(())
     }
 

@@ -4,7 +4,9 @@
 //! Per step `t = 1..T`: `a_b = π_b(s)` (once), `u ~ π_θ(·|s, a_b)`,
 //! `a = clip(a_b + δ ⊙ u)`; optionally the deterministic test action is evaluated on the
 //! same state without advancing the environment; the environment steps; the buffer
-//! stores `(s, a_b, u, r, s', a_b', terminated)`; when `t > learning_starts`,
+//! stores `(s, v(a_b), u, r, s', v(a_b'), terminated)` (`v` the map's
+//! [`BaseView`](crate::residual::BaseView): what the networks see of the base action;
+//! `u` reads `(s, v(a_b))` too); when `t > learning_starts`,
 //! `updates_per_step` batches are sampled and the learner updates; one
 //! [`StepRecord`] goes to the metrics sink.
 
@@ -143,6 +145,9 @@ pub struct Trainer<'a, E, B, L> {
     a_train: Vec<f32>,
     a_test: Vec<f32>,
     input: Vec<f32>,
+    /// `v(a_b)` and `v(a_b')`, the networks' view of the two base actions.
+    base_view: Vec<f32>,
+    next_view: Vec<f32>,
     reward32: Vec<f32>,
     step: u64,
     episode: u64,
@@ -232,6 +237,8 @@ where
             a_train: vec![0.0; m],
             a_test: vec![0.0; m],
             input: Vec::with_capacity(n + m),
+            base_view: Vec::with_capacity(m),
+            next_view: Vec::with_capacity(m),
             reward32: vec![0.0; k],
             step: 0,
             episode: 0,
@@ -303,7 +310,7 @@ where
         let (n, k) = (self.obs.len(), self.spec.len());
         self.input.clear();
         self.input.extend_from_slice(&self.obs);
-        self.input.extend_from_slice(&self.a_base);
+        self.map.view_base_into(&self.a_base, &mut self.input);
         let bounds = self.env.action_bounds();
         let actor = self.learner.actor();
         actor
@@ -355,14 +362,19 @@ where
         } else {
             self.next_base.copy_from_slice(&self.a_base);
         }
+        self.base_view.clear();
+        self.map.view_base_into(&self.a_base, &mut self.base_view);
+        self.next_view.clear();
+        self.map
+            .view_base_into(&self.next_base, &mut self.next_view);
         self.buffer
             .push(Transition {
                 obs: &self.obs,
-                base: &self.a_base,
+                base: &self.base_view,
                 u: &self.u,
                 reward: &self.reward32,
                 next_obs: &st.obs,
-                next_base: &self.next_base,
+                next_base: &self.next_view,
                 terminated: st.status == EpisodeStatus::Terminated,
             })
             .map_err(|source| TrainError::Buffer { step, source })?;

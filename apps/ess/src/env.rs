@@ -5,23 +5,27 @@
 //! batteries): the net load of the `n − 1` load buses (MW ÷
 //! 0.5), each battery's state of charge scaled to `[0, 1]` over its limits, the price
 //! (€/MWh ÷ 100), the slot (`t / 95`), and the no-battery voltage at the battery buses
-//! (`(V − 1) / 0.05`). **Action:** each battery's charging power, kW in `[−p̄, p̄]`;
-//! [`EssEnv::action_bounds`](rdrl::Environment::action_bounds) narrows it to the power
-//! that keeps every state of charge within its limits after the step, and the
-//! environment clamps an action to those bounds before applying it.
+//! (`(V − 1) / 0.05`); in the [`Task::DayAhead`] task also the next
+//! [`LOOKAHEAD_HOURS`] hourly prices (69 values). **Action:** each battery's charging
+//! power, kW in `[−p̄, p̄]`; [`EssEnv::action_bounds`](rdrl::Environment::action_bounds)
+//! narrows it to the power that keeps every state of charge within its limits after the
+//! step (and, in the day-ahead task, the start energy within reach of the day's end), and
+//! the environment clamps an action to those bounds before applying it.
 //!
 //! **Reward**, two components (one critic each):
 //!
 //! ```text
 //! saving_eur = ρ_t Δt (P⁰_sub,t − P_sub,t)                       (€; P in MW, Δt = 0.25 h)
-//! voltage    = 100 Σ_{b ∈ battery buses} min(0, 0.05 − |1 − V_b,t|)   (RL-ADN's penalty, p.u.)
+//! voltage    = c_v Σ_{b ∈ battery buses} min(0, 0.05 − |1 − V_b,t|)   (€; c_v = PENALTY)
 //! ```
 //!
 //! with `P_sub` the substation import of the AC power flow with the batteries and `P⁰_sub`
 //! the same slot without them (losses included in both). RL-ADN's own power term is the
 //! min–max-normalised price times the saving in MW without `Δt`; the one here is in euros,
-//! so a day's return is its saving (`apps/ess/data/TASK.md` §5). The day ends after slot
-//! 95 as a terminal state (RL-ADN's convention: no value for the energy left).
+//! so a day's return is its saving (`apps/ess/data/TASK.md` §5). RL-ADN's penalty form is
+//! kept with a weight that holds its meaning in euros ([`PENALTY`]). The day ends after
+//! slot 95 as a terminal state (RL-ADN's convention: no value for the energy left; the
+//! day-ahead task leaves none to value).
 
 use std::any::Any;
 use std::sync::Arc;
@@ -36,11 +40,25 @@ use serde::{Deserialize, Serialize};
 
 use crate::data::{Series, DT_H, SLOTS};
 use crate::fleet::Fleet;
+use crate::task::{Task, LOOKAHEAD_HOURS};
 
-/// RL-ADN's voltage-penalty weight, per p.u. outside `[0.95, 1.05]` per battery bus.
-pub const PENALTY: f64 = 100.0;
+/// RL-ADN's voltage-penalty weight, per p.u. outside `[0.95, 1.05]` per battery bus, in
+/// its reward's units (normalised price × MW).
+pub const RL_ADN_PENALTY: f64 = 100.0;
+/// The reward's voltage-penalty weight `c_v`, € per p.u. outside the band per battery bus
+/// per step. RL-ADN's reward is the min–max-normalised price times MW without `Δt`; in
+/// euros one MW-step is worth `Δt ρ̄ = 0.25 · 37.65 = 9.4 €` at the data's mean price
+/// against `(37.65 + 9.02) / 96.14 = 0.49` there, so RL-ADN's weight of 100 is
+/// `100 · 9.4 / 0.49 ≈ 1 940 €` here. 2 000 keeps that relative weight, and it is enough
+/// for the optimum to hold the band: the perfect-foresight oracle at this weight has no
+/// violation beyond [`VIOLATION_TOL_PU`] on the test days (`results/ess`), so a policy
+/// that violates is one that could have done better.
+pub const PENALTY: f64 = 2000.0;
 /// RL-ADN's half band around 1 p.u.
 pub const BAND: f64 = 0.05;
+/// A voltage counts as a violation only beyond the band by more than this (p.u.): a
+/// solver's optimum on the band's edge (0.94999999 p.u.) is not a violation.
+pub const VIOLATION_TOL_PU: f64 = 1e-6;
 
 /// An environment that could not step.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -135,6 +153,7 @@ pub struct EssEnv {
     baseline: Baseline,
     last: Option<AcStep>,
     opts: PfOptions,
+    task: Task,
 }
 
 impl EssEnv {
@@ -183,7 +202,33 @@ impl EssEnv {
             baseline: Baseline::default(),
             last: None,
             opts: PfOptions::default(),
+            task: Task::RlAdn,
         })
+    }
+
+    /// The same environment playing `task` (RL-ADN's by default).
+    pub fn with_task(mut self, task: Task) -> EssEnv {
+        self.task = task;
+        self.bounds = self.step_bounds();
+        self
+    }
+
+    /// The task played.
+    pub fn task(&self) -> Task {
+        self.task
+    }
+
+    /// The bounds of the next step from the present energies (and, in the day-ahead task,
+    /// the start energy within reach after it).
+    fn step_bounds(&self) -> BoxSpace {
+        let back = self.task.returns_to_start().then(|| {
+            let after = SLOTS.saturating_sub(self.context.slot + 1);
+            (self.fleet.start_energy_kwh(), after)
+        });
+        self.fleet.bounds_returning(
+            &self.context.energy_kwh,
+            back.as_ref().map(|(e, k)| (&e[..], *k)),
+        )
     }
 
     /// The fleet.
@@ -225,7 +270,7 @@ impl EssEnv {
             energy_kwh: self.fleet.start_energy_kwh(),
         };
         self.baseline = self.baseline_of(day)?;
-        self.bounds = self.fleet.bounds(&self.context.energy_kwh);
+        self.bounds = self.step_bounds();
         self.last = None;
         Ok(self.observe())
     }
@@ -283,11 +328,18 @@ impl EssEnv {
         for v in &self.baseline.vm_watch[slot] {
             obs.push(((v - 1.0) / BAND) as f32);
         }
+        if self.task.sees_day_prices() {
+            for j in 1..=LOOKAHEAD_HOURS {
+                let t = c.slot + 4 * j;
+                obs.push(day.price.get(t).map_or(0.0, |p| (p / 100.0) as f32));
+            }
+        }
         obs
     }
 }
 
-/// RL-ADN's penalty of the voltages `vm` (p.u.) at the battery buses: `100 Σ min(0, 0.05 − |1 − V|)`.
+/// The reward's penalty of the voltages `vm` (p.u.) at the battery buses:
+/// `c_v Σ min(0, 0.05 − |1 − V|)`, `c_v` = [`PENALTY`] (€).
 pub fn voltage_penalty(vm: impl IntoIterator<Item = f64>) -> f64 {
     PENALTY
         * vm.into_iter()
@@ -299,7 +351,12 @@ impl Environment for EssEnv {
     type Error = EssError;
 
     fn observation_dim(&self) -> usize {
-        self.pf.network().n_bus() - 1 + 2 * self.fleet.len() + 2
+        let prices = if self.task.sees_day_prices() {
+            LOOKAHEAD_HOURS
+        } else {
+            0
+        };
+        self.pf.network().n_bus() - 1 + 2 * self.fleet.len() + 2 + prices
     }
 
     fn action_space(&self) -> &BoxSpace {
@@ -369,7 +426,7 @@ impl Environment for EssEnv {
         self.fleet
             .step_energy(&mut self.context.energy_kwh, &power_kw);
         self.context.slot += 1;
-        self.bounds = self.fleet.bounds(&self.context.energy_kwh);
+        self.bounds = self.step_bounds();
         self.last = Some(AcStep {
             slot,
             power_kw,
@@ -424,7 +481,7 @@ impl Environment for EssEnv {
             slot: s.slot,
             energy_kwh: s.energy_kwh,
         };
-        self.bounds = self.fleet.bounds(&self.context.energy_kwh);
+        self.bounds = self.step_bounds();
         self.next_in_order = s.next_in_order;
         self.rng = s.rng;
         self.last = None;

@@ -4,7 +4,7 @@ use rdrl::{BaseInput, BasePolicy, Environment};
 use serde::{Deserialize, Serialize};
 
 use crate::data::{DT_H, SLOTS};
-use crate::env::{AcStep, EssEnv, EssError, BAND};
+use crate::env::{AcStep, EssEnv, EssError, BAND, VIOLATION_TOL_PU};
 
 /// One evaluated day.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -15,7 +15,8 @@ pub struct DayResult {
     pub saving_eur: f64,
     /// Σ voltage penalty (the second component's day sum, ≤ 0).
     pub voltage_penalty: f64,
-    /// Steps with a battery bus outside `[0.95, 1.05]` p.u. after the action.
+    /// Steps with a battery bus outside `[0.95, 1.05]` p.u. after the action by more than
+    /// [`VIOLATION_TOL_PU`].
     pub violation_steps: usize,
     /// Energy through the batteries, `Σ |p| Δt`, kWh.
     pub energy_moved_kwh: f64,
@@ -81,7 +82,7 @@ pub fn play_day_observed<P: BasePolicy>(
             on_step(ac.slot, ac);
             let vs: Vec<f64> = env.battery_buses().iter().map(|&b| ac.vm_pu[b]).collect();
             r.v_min_pu = vs.iter().copied().fold(r.v_min_pu, f64::min);
-            if vs.iter().any(|v| (1.0 - v).abs() > BAND) {
+            if vs.iter().any(|v| (1.0 - v).abs() > BAND + VIOLATION_TOL_PU) {
                 r.violation_steps += 1;
             }
             r.energy_moved_kwh += ac.power_kw.iter().map(|p| p.abs() * DT_H).sum::<f64>();

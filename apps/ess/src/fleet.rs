@@ -150,19 +150,40 @@ impl Fleet {
     /// energies `e` (kWh): `[max(−p̄, (e_min − e)/Δt), min(p̄, (e_max − e)/Δt)]`, rounded
     /// inward to `f32` so that any `f32` action inside is safe.
     pub fn bounds(&self, energy_kwh: &[f64]) -> BoxSpace {
+        self.bounds_returning(energy_kwh, None)
+    }
+
+    /// [`Self::bounds`], and with `back = Some((e_s, k))` also the powers after which
+    /// each battery can still return to its energy `e_s` in the `k` steps left:
+    /// `|e + p Δt − e_s| ≤ p̄ Δt k`. Where that leaves (almost) a single power, the box is
+    /// [`RETURN_SLACK_KW`](crate::task::RETURN_SLACK_KW) wide around it, inside the limits.
+    pub fn bounds_returning(&self, energy_kwh: &[f64], back: Option<(&[f64], usize)>) -> BoxSpace {
         let (mut lo, mut hi) = (Vec::new(), Vec::new());
-        for (b, &e) in self.batteries.iter().zip(energy_kwh) {
-            let l = (-b.power_max_kw)
-                .max((b.soc_min * b.capacity_kwh - e) / DT_H)
-                .min(0.0);
-            let h = b
-                .power_max_kw
-                .min((b.soc_max * b.capacity_kwh - e) / DT_H)
-                .max(0.0);
+        for (i, (b, &e)) in self.batteries.iter().zip(energy_kwh).enumerate() {
+            let mut l = (-b.power_max_kw).max((b.soc_min * b.capacity_kwh - e) / DT_H);
+            let mut h = b.power_max_kw.min((b.soc_max * b.capacity_kwh - e) / DT_H);
+            match back {
+                None => {
+                    l = l.min(0.0);
+                    h = h.max(0.0);
+                }
+                Some((start, k)) => {
+                    let to_start = (start[i] - e) / DT_H;
+                    let reach = b.power_max_kw * k as f64;
+                    l = l.max(to_start - reach);
+                    h = h.min(to_start + reach);
+                    let slack = crate::task::RETURN_SLACK_KW;
+                    if h - l < slack {
+                        let p = b.power_max_kw;
+                        l = (0.5 * (l + h) - slack / 2.0).clamp(-p, p - slack);
+                        h = l + slack;
+                    }
+                }
+            }
             lo.push(inward(l, true));
             hi.push(inward(h, false));
         }
-        BoxSpace::new(lo, hi).expect("lo ≤ 0 ≤ hi")
+        BoxSpace::new(lo, hi).expect("lo < hi: the bounds are at least a slack wide")
     }
 
     /// The energies after applying `p_kw` for one step, kept inside the limits (a
@@ -189,21 +210,14 @@ impl Fleet {
     }
 }
 
-/// `x` as an `f32` no farther from zero than `x` (toward the inside of a bound around 0).
+/// `x` as an `f32` inside the bound it is: not below `x` for a lower bound, not above
+/// it for an upper one.
 fn inward(x: f64, lower: bool) -> f32 {
     let f = x as f32;
     match (lower, (f as f64) < x, (f as f64) > x) {
-        (true, true, _) => next_toward_zero(f),
-        (false, _, true) => next_toward_zero(f),
+        (true, true, _) => f.next_up(),
+        (false, _, true) => f.next_down(),
         _ => f,
-    }
-}
-
-fn next_toward_zero(f: f32) -> f32 {
-    if f == 0.0 {
-        0.0
-    } else {
-        f32::from_bits(f.to_bits() - 1)
     }
 }
 
@@ -234,6 +248,27 @@ mod tests {
             }
         }
         assert!(Fleet::new(vec![]).is_err());
+        // Returning to the start: from any reachable energy, every action inside the
+        // bounds keeps the start within reach, and the last step leaves one power (to the
+        // slack) that lands on it, inside [−p̄, p̄] even at full power.
+        let start = [400.0; 5];
+        for k in 0..=96usize {
+            let reach = 300.0 * DT_H * (k + 1) as f64;
+            for e0 in [200.0, 250.5, 400.0, 475.0, 800.0] {
+                if (e0 - 400.0f64).abs() > reach + 1e-9 {
+                    continue;
+                }
+                let b = fleet.bounds_returning(&[e0; 5], Some((&start, k)));
+                assert!(b.lo()[0] >= -300.0 && b.hi()[0] <= 300.0, "{k} {e0} {b:?}");
+                for p in [b.lo()[0], b.hi()[0]] {
+                    let e1 = e0 + p as f64 * DT_H;
+                    let left = 300.0 * DT_H * k as f64;
+                    let slack = crate::task::RETURN_SLACK_KW * DT_H;
+                    assert!((e1 - 400.0).abs() <= left + slack, "{k} {e0} {p} → {e1}");
+                    assert!((200.0 - 1e-9..=800.0 + 1e-9).contains(&e1), "{e1}");
+                }
+            }
+        }
         let mut bad = Fleet::rl_adn().batteries().to_vec();
         bad[0].soc_start = 0.9;
         assert!(Fleet::new(bad).unwrap_err().contains("soc_start"));

@@ -8,8 +8,11 @@
 //!
 //! * [`data`] — the embedded feeder and 169-day series, RL-ADN's train/test split;
 //! * [`fleet`] — the batteries and their state-of-charge bounds;
+//! * [`task`] — RL-ADN's task and the day-ahead task (prices known, days end where they
+//!   started);
 //! * [`env`] — the environment (`rdrl::Environment`), AC power flow at every step;
-//! * [`policy`] — the LinDistFlow MPC base and the perfect-foresight SOCP oracle;
+//! * [`policy`] — the LinDistFlow MPC base, the perfect-foresight SOCP oracle and the
+//!   drain rule;
 //! * [`evaluate`] — whole days played through the environment;
 //! * [`experiment`] — the methods, their runs in the run store, and the report.
 //!
@@ -21,3 +24,4 @@ pub mod evaluate;
 pub mod experiment;
 pub mod fleet;
 pub mod policy;
+pub mod task;

@@ -2,6 +2,8 @@
 
 use serde::{Deserialize, Serialize};
 
+pub use crate::task::Task;
+
 /// The methods compared.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -11,8 +13,10 @@ pub enum Method {
     /// The same oracle holding the voltage band (its penalty a hundred times the reward's):
     /// what a dispatch without violations can save.
     OracleBand,
-    /// The LinDistFlow MPC on the training-mean forecast.
+    /// The LinDistFlow MPC on the task's forecast.
     Mpc,
+    /// Discharge as fast as the bounds allow (RL-ADN's task: empty to the floor and stop).
+    Drain,
     /// SAC alone over the whole action box.
     Sac,
     /// A residual SAC stage on the MPC.
@@ -28,6 +32,7 @@ impl Method {
             Method::Oracle => "oracle",
             Method::OracleBand => "oracle-band",
             Method::Mpc => "mpc",
+            Method::Drain => "drain",
             Method::Sac => "sac",
             Method::Rdrl => "rdrl",
             Method::Brdrl => "brdrl",
@@ -50,8 +55,9 @@ pub enum EvalSet {
     Validation,
 }
 
-/// How a learning method trains (SAC with the framework's standard defaults but for the
-/// width, `γ = 0.99`).
+/// How a learning method trains: SAC with the framework's standard guards, `γ = 0.99`,
+/// and the settings below. The networks see the base action normalised to the action box
+/// and the residual spans the step's bounds (`BaseView::Normalized`, `BoundsFit::Span`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Learning {
@@ -61,14 +67,23 @@ pub struct Learning {
     pub hidden: usize,
     /// Days of the initial actor before the first update.
     pub learning_starts_days: u64,
-    /// A learning-curve point on the evaluation days every this many training days.
+    /// A learning-curve point on the validation days every this many training days.
     pub eval_every_days: u64,
+    /// SAC updates per environment step.
+    pub updates_per_step: usize,
+    /// Factor on the rewards the critics regress (€ per step are ±10–30; 0.1 puts them
+    /// at order one, where the Huber loss of δ = 1 and the entropy bonus are meant to work).
+    pub reward_scale: f64,
+    /// Initial temperature `α_0`.
+    pub init_alpha: f64,
 }
 
 /// A run, as written in its `config.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RawRun {
+    /// The task.
+    pub task: Task,
     /// Method.
     pub method: Method,
     /// Seed of the learner, exploration and day draws (0 for the model-based methods).
@@ -188,6 +203,20 @@ impl RunConfig {
             if l.eval_every_days == 0 {
                 return Err("learning.eval_every_days must be positive".into());
             }
+            if !(1..=64).contains(&l.updates_per_step) {
+                return Err(format!(
+                    "learning.updates_per_step = {} must lie in 1..=64",
+                    l.updates_per_step
+                ));
+            }
+            for (field, v) in [
+                ("learning.reward_scale", l.reward_scale),
+                ("learning.init_alpha", l.init_alpha),
+            ] {
+                if !(v.is_finite() && v > 0.0 && v <= 1e6) {
+                    return Err(format!("{field} = {v} must be a positive number up to 1e6"));
+                }
+            }
         }
         if raw.eval_limit == Some(0) {
             return Err("eval_limit = 0 evaluates nothing".into());
@@ -200,11 +229,11 @@ impl RunConfig {
         &self.0
     }
 
-    /// The run's folder name: method, λ, training days, evaluation set and seed, e.g.
-    /// `rdrl-l0.3-d1000-s0` or `mpc-val`.
+    /// The run's folder name: task, method, λ, training days, evaluation set and seed,
+    /// e.g. `day-ahead-rdrl-l0.3-d1000-s0` or `rl-adn-mpc-val`.
     pub fn name(&self) -> String {
         let r = &self.0;
-        let mut name = r.method.name().to_string();
+        let mut name = format!("{}-{}", r.task.name(), r.method.name());
         if let Some(first) = r.first_lambda {
             name += &format!("-l{first}");
         }
@@ -256,11 +285,15 @@ mod tests {
             hidden: 8,
             learning_starts_days: 1,
             eval_every_days: 5,
+            updates_per_step: 1,
+            reward_scale: 0.1,
+            init_alpha: 0.1,
         }
     }
 
     fn raw(method: Method) -> RawRun {
         RawRun {
+            task: Task::RlAdn,
             method,
             seed: 0,
             lambda: None,
@@ -287,7 +320,7 @@ mod tests {
             .contains("needs `lambda`"));
         r.lambda = Some(1e-30);
         assert!(RunConfig::new(r).unwrap_err().contains("3 decimals"));
-        let json = r#"{"method":"sac","eval":"test","learning":{"days":5,"hidden":8,"learning_starts_days":9,"eval_every_days":1}}"#;
+        let json = r#"{"task":"rl-adn","method":"sac","eval":"test","learning":{"days":5,"hidden":8,"learning_starts_days":9,"eval_every_days":1,"updates_per_step":1,"reward_scale":0.1,"init_alpha":0.1}}"#;
         let e = serde_json::from_str::<RunConfig>(json)
             .unwrap_err()
             .to_string();
@@ -302,18 +335,19 @@ mod tests {
         r.learning = Some(learning());
         r.seed = 2;
         let c = RunConfig::new(r).unwrap();
-        assert_eq!(c.name(), "brdrl-l0.3+0.1-d10-s2");
-        assert_eq!(c.first_stage().unwrap().name(), "rdrl-l0.3-d10-s2");
+        assert_eq!(c.name(), "rl-adn-brdrl-l0.3+0.1-d10-s2");
+        assert_eq!(c.first_stage().unwrap().name(), "rl-adn-rdrl-l0.3-d10-s2");
         let mut r = c.raw().clone();
         r.first_days = Some(40);
         let c = RunConfig::new(r).unwrap();
-        assert_eq!(c.name(), "brdrl-l0.3+0.1-d40+10-s2");
-        assert_eq!(c.first_stage().unwrap().name(), "rdrl-l0.3-d40-s2");
+        assert_eq!(c.name(), "rl-adn-brdrl-l0.3+0.1-d40+10-s2");
+        assert_eq!(c.first_stage().unwrap().name(), "rl-adn-rdrl-l0.3-d40-s2");
         // Absent, the field is not written: the keys of other runs do not move.
         let json = serde_json::to_string(&c.first_stage().unwrap()).unwrap();
         assert!(!json.contains("first_days"), "{json}");
         let mut v = raw(Method::Mpc);
         v.eval = EvalSet::Validation;
-        assert_eq!(RunConfig::new(v).unwrap().name(), "mpc-val");
+        v.task = Task::DayAhead;
+        assert_eq!(RunConfig::new(v).unwrap().name(), "day-ahead-mpc-val");
     }
 }

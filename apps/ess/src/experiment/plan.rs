@@ -1,16 +1,18 @@
 //! The reproduction: a preset's runs as tasks with dependencies, carried out by a few
-//! worker threads.
+//! worker threads, for each of the preset's [`Task`]s.
 //!
-//! λ of RDRL is chosen by a small sweep on validation days (every tenth training day, so
-//! the test days are never looked at): the RDRL runs wait for the sweep and take the λ
-//! with the best validation return; each BRDRL run waits for the RDRL run of its seed and
-//! adds a second stage with the preset's `second_lambda`.
+//! Per task: the oracle, the band-holding oracle, the MPC and the drain rule on the test
+//! days, the MPC and the band-holding oracle on the validation days (every tenth training
+//! day, so the test days are never looked at), and the λ sweep of RDRL on the validation
+//! days; the RDRL runs wait for the sweep and take the λ with the best validation return;
+//! SAC runs beside them; each BRDRL run waits for the RDRL run of its seed and adds a
+//! second stage with the preset's `second_lambda`.
 
 use std::sync::{Condvar, Mutex};
 
 use serde::{Deserialize, Serialize};
 
-use super::config::{EvalSet, Learning, Method, RawRun, RunConfig};
+use super::config::{EvalSet, Learning, Method, RawRun, RunConfig, Task};
 use super::run::{run, RunContext, RunError, RunSummary, World};
 
 /// The settings of a reproduction.
@@ -19,6 +21,8 @@ use super::run::{run, RunContext, RunError, RunSummary, World};
 pub struct Preset {
     /// Name (`quick`, `full`).
     pub name: String,
+    /// The tasks, each with the whole comparison.
+    pub tasks: Vec<Task>,
     /// Seeds of the learning runs.
     pub seeds: Vec<u64>,
     /// Learning settings of the test runs.
@@ -40,38 +44,47 @@ impl Preset {
     pub fn quick() -> Preset {
         Preset {
             name: "quick".into(),
+            tasks: Task::ALL.to_vec(),
             seeds: vec![0],
             learning: Learning {
                 days: 3,
                 hidden: 32,
                 learning_starts_days: 1,
                 eval_every_days: 2,
+                updates_per_step: 1,
+                reward_scale: 0.1,
+                init_alpha: 0.1,
             },
-            sweep_lambdas: vec![0.2, 0.5],
+            sweep_lambdas: vec![0.5, 1.0],
             sweep_days: 2,
-            second_lambda: 0.1,
+            second_lambda: 0.25,
             second_days: 2,
             eval_limit: Some(3),
         }
     }
 
-    /// The committed reproduction: 1000 training days, seeds 0–2, the sweep over
-    /// λ ∈ {0.1, 0.3, 0.6} with 150 days each, BRDRL's second stage 300 days on the
-    /// 1000-day RDRL stage (1300 days in all: what two cores allowed in one session).
+    /// The committed reproduction: both tasks, seeds 0–2, 64 × 64 networks, rewards × 0.1
+    /// for the critics, α₀ = 0.1, two updates per step, a validation point every 50 days;
+    /// the λ sweep over {0.25, 0.5, 1} with 500 days each, the test runs 1000 days, BRDRL's
+    /// second stage (λ 0.25) 500 days on the 1000-day RDRL stage.
     pub fn full() -> Preset {
         Preset {
             name: "full".into(),
+            tasks: Task::ALL.to_vec(),
             seeds: vec![0, 1, 2],
             learning: Learning {
                 days: 1000,
                 hidden: 64,
                 learning_starts_days: 10,
-                eval_every_days: 500,
+                eval_every_days: 50,
+                updates_per_step: 2,
+                reward_scale: 0.1,
+                init_alpha: 0.1,
             },
-            sweep_lambdas: vec![0.1, 0.3, 0.6],
-            sweep_days: 150,
-            second_lambda: 0.1,
-            second_days: 300,
+            sweep_lambdas: vec![0.25, 0.5, 1.0],
+            sweep_days: 500,
+            second_lambda: 0.25,
+            second_days: 500,
             eval_limit: None,
         }
     }
@@ -84,13 +97,19 @@ impl Preset {
             other => Err(format!("no preset `{other}` (quick, full)")),
         }
     }
+
+    /// The preset on `tasks` only.
+    pub fn on_tasks(mut self, tasks: Vec<Task>) -> Preset {
+        self.tasks = tasks;
+        self
+    }
 }
 
 /// How a task's run is made from the summaries of the tasks it waits for.
 type Make = Box<dyn Fn(&[RunSummary]) -> Result<RunConfig, String> + Send + Sync>;
 
 /// One task: the runs it waits for (indices) and how its configuration is made.
-pub struct Task {
+pub struct Step {
     /// What it is, for `--plan`.
     pub label: String,
     /// Indices of the tasks it waits for.
@@ -98,7 +117,7 @@ pub struct Task {
     make: Make,
 }
 
-impl Task {
+impl Step {
     /// The run this task makes once the tasks it waits for have given `deps`.
     pub fn config_given(&self, deps: &[RunSummary]) -> Result<RunConfig, String> {
         (self.make)(deps)
@@ -108,11 +127,11 @@ impl Task {
 /// A preset as tasks.
 pub struct Reproduction {
     /// The tasks in the order they are started when ready.
-    pub tasks: Vec<Task>,
+    pub tasks: Vec<Step>,
 }
 
-fn fixed(cfg: RunConfig) -> Task {
-    Task {
+fn fixed(cfg: RunConfig) -> Step {
+    Step {
         label: cfg.name(),
         deps: Vec::new(),
         make: Box::new(move |_| Ok(cfg.clone())),
@@ -129,9 +148,18 @@ pub fn best_lambda(sweep: &[RunSummary]) -> Option<f32> {
 }
 
 impl Reproduction {
-    /// The tasks of `preset`.
+    /// The tasks of `preset`: for each of its tasks, the whole comparison.
     pub fn new(preset: &Preset) -> Result<Reproduction, String> {
+        let mut tasks = Vec::new();
+        for &task in &preset.tasks {
+            Self::add_task(preset, task, &mut tasks)?;
+        }
+        Ok(Reproduction { tasks })
+    }
+
+    fn add_task(preset: &Preset, task: Task, tasks: &mut Vec<Step>) -> Result<(), String> {
         let raw = |method, seed, lambda, learning: Option<Learning>, eval| RawRun {
+            task,
             method,
             seed,
             lambda,
@@ -141,29 +169,22 @@ impl Reproduction {
             eval,
             eval_limit: preset.eval_limit,
         };
-        let mut tasks = vec![
-            fixed(RunConfig::new(raw(
-                Method::Oracle,
-                0,
-                None,
-                None,
-                EvalSet::Test,
-            ))?),
-            fixed(RunConfig::new(raw(
-                Method::Mpc,
-                0,
-                None,
-                None,
-                EvalSet::Test,
-            ))?),
-        ];
+        for (method, eval) in [
+            (Method::Oracle, EvalSet::Test),
+            (Method::OracleBand, EvalSet::Test),
+            (Method::Mpc, EvalSet::Test),
+            (Method::Drain, EvalSet::Test),
+            (Method::Mpc, EvalSet::Validation),
+            (Method::OracleBand, EvalSet::Validation),
+        ] {
+            tasks.push(fixed(RunConfig::new(raw(method, 0, None, None, eval))?));
+        }
         let sweep_learning = Learning {
             days: preset.sweep_days,
             learning_starts_days: preset
                 .learning
                 .learning_starts_days
                 .min(preset.sweep_days - 1),
-            eval_every_days: preset.sweep_days,
             ..preset.learning.clone()
         };
         let sweep: Vec<usize> = preset
@@ -190,8 +211,12 @@ impl Reproduction {
                 Some(preset.learning.clone()),
                 EvalSet::Test,
             );
-            tasks.push(Task {
-                label: format!("rdrl-l<best of sweep>-d{}-s{seed}", preset.learning.days),
+            tasks.push(Step {
+                label: format!(
+                    "{}-rdrl-l<best of sweep>-d{}-s{seed}",
+                    task.name(),
+                    preset.learning.days
+                ),
                 deps: sweep.clone(),
                 make: Box::new(move |sweep| {
                     let l = best_lambda(sweep).ok_or("the λ sweep has no result")?;
@@ -214,9 +239,10 @@ impl Reproduction {
         }
         for (k, &seed) in preset.seeds.iter().enumerate() {
             let (second, second_days) = (preset.second_lambda, preset.second_days);
-            tasks.push(Task {
+            tasks.push(Step {
                 label: format!(
-                    "brdrl-l<best>+{second}-d{}+{second_days}-s{seed}",
+                    "{}-brdrl-l<best>+{second}-d{}+{second_days}-s{seed}",
+                    task.name(),
                     preset.learning.days
                 ),
                 deps: vec![rdrl[k]],
@@ -242,7 +268,7 @@ impl Reproduction {
                 }),
             });
         }
-        Ok(Reproduction { tasks })
+        Ok(())
     }
 
     /// Carries out every task with `jobs` workers; a task starts once the tasks it waits
@@ -352,7 +378,7 @@ mod tests {
             let rdrl = repro
                 .tasks
                 .iter()
-                .position(|t| t.label.starts_with("rdrl-l<"))
+                .position(|t| t.label.contains("-rdrl-l<"))
                 .unwrap();
             let sweep: Vec<RunSummary> = Vec::new();
             assert!(
@@ -364,6 +390,7 @@ mod tests {
                 ..repro.tasks[rdrl]
                     .config_given(&[summary_of(
                         RunConfig::new(RawRun {
+                            task: preset.tasks[0],
                             method: Method::Rdrl,
                             seed: 0,
                             lambda: Some(preset.sweep_lambdas[0]),

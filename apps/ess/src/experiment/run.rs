@@ -1,7 +1,9 @@
 //! One run, start to finish, in the run store of the `runs` crate:
 //! `<out>/<name>/{config.json, days.csv, summary.json}` and, for a learning run,
-//! `train.csv` (one row per training day), `curve.csv` (the evaluation days every few
-//! training days), `curve.svg` and `stage.safetensors`; `manifest.json` is written last.
+//! `train.csv` (one row per training day: its saving and penalty and the mean of its SAC
+//! updates' diagnostics), `curve.csv` (the deterministic policy on the validation days
+//! every `eval_every_days`, and on the run's evaluation days at the end), `curve.svg` and
+//! `stage.safetensors`; `manifest.json` is written last.
 //!
 //! The route: [`resolve`] the configuration into its key → the store says where the run
 //! folder stands (finished: reuse; partial: resume; foreign: refuse; corrupt: quarantine)
@@ -15,7 +17,7 @@ use std::time::Instant;
 
 use grid::network::Network;
 use rdrl::residual::{BoundsFit, Residual, ResidualMap};
-use rdrl::sac::{GaussianActor, Sac, SacConfig};
+use rdrl::sac::{GaussianActor, Guards, Sac, SacConfig};
 use rdrl::trainer::{TrainConfig, Trainer};
 use rdrl::{BaseInput, BasePolicy, Checkpoint, ConstantBase, Environment, Learner};
 use serde::{Deserialize, Serialize};
@@ -30,10 +32,14 @@ use crate::data::{feeder, Series, SLOTS};
 use crate::env::{DayOrder, EssEnv};
 use crate::evaluate::{play_day_observed, play_days, DayResult, RolloutError};
 use crate::fleet::Fleet;
-use crate::policy::{dispatcher_with_penalty, oracle_plan, Forecast, Mpc, PlanPolicy, PolicyError};
+use crate::policy::{dispatcher_with, oracle_plan, Drain, Mpc, PlanPolicy, PolicyError};
+use crate::task::Task;
 
-/// Version of the run files; part of every run key.
-pub const FORMAT: u32 = 1;
+/// Version of the run files; part of every run key. 2: the task in every run, the reward's
+/// penalty of € 2000 per p.u., violations beyond 1e-6 p.u., the MPC's voltage margin, and
+/// learning runs with the normalised base action, the spanning residual map, their
+/// updates' diagnostics and a validation curve.
+pub const FORMAT: u32 = 2;
 /// Files every finished run has.
 const REQUIRED: [&str; 3] = ["config.json", "days.csv", "summary.json"];
 /// The trained stage of a learning run.
@@ -116,10 +122,40 @@ impl World {
     pub fn eval_days(&self, cfg: &RunConfig) -> Vec<usize> {
         let all: Vec<usize> = match cfg.raw().eval {
             EvalSet::Test => self.series.test.clone(),
-            EvalSet::Validation => self.series.train.iter().copied().step_by(10).collect(),
+            EvalSet::Validation => self.validation_days(),
         };
         let k = cfg.raw().eval_limit.unwrap_or(all.len()).min(all.len());
         all[..k].to_vec()
+    }
+
+    /// The validation days: every tenth training day (13 days).
+    pub fn validation_days(&self) -> Vec<usize> {
+        self.series.train.iter().copied().step_by(10).collect()
+    }
+
+    /// An environment of `task` on the days of `pool`, drawn in `order`.
+    pub fn env(&self, task: Task, pool: Vec<usize>, order: DayOrder) -> Result<EssEnv, String> {
+        EssEnv::new(
+            &self.net,
+            Arc::clone(&self.series),
+            self.fleet.clone(),
+            pool,
+            order,
+        )
+        .map(|e| e.with_task(task))
+        .map_err(|e| e.to_string())
+    }
+
+    /// The MPC base of `task`.
+    pub fn mpc(&self, task: Task) -> Result<Mpc, String> {
+        Mpc::new(
+            &self.net,
+            &self.fleet,
+            Arc::clone(&self.series),
+            task.mpc_forecast(),
+            task,
+        )
+        .map_err(|e| e.to_string())
     }
 }
 
@@ -177,8 +213,10 @@ pub fn resolve(cfg: &RunConfig, world: &World) -> Resolved {
     }
 }
 
-/// One training day of a learning run.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// One training day of a learning run: what its stochastic actions gave and the mean of
+/// its SAC updates' statistics (`UpdateStats`; empty before learning starts). Critic
+/// values and losses are per reward component (saving, voltage), in reward units.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct TrainDay {
     /// Training day, from 1.
     pub day: u64,
@@ -186,13 +224,100 @@ pub struct TrainDay {
     pub saving_eur: f64,
     /// Σ voltage penalty.
     pub voltage_penalty: f64,
+    /// SAC updates made during the day.
+    pub updates: u64,
+    /// Critic loss of the saving component.
+    pub critic_loss_saving: Option<f64>,
+    /// Critic loss of the voltage component.
+    pub critic_loss_voltage: Option<f64>,
+    /// Actor loss.
+    pub actor_loss: Option<f64>,
+    /// Temperature α after the day's last update.
+    pub alpha: Option<f64>,
+    /// Policy entropy estimate.
+    pub entropy: Option<f64>,
+    /// Mean critic value of the saving component.
+    pub q_mean_saving: Option<f64>,
+    /// Mean critic value of the voltage component.
+    pub q_mean_voltage: Option<f64>,
+    /// Largest |Q| of the day, saving component.
+    pub q_abs_max_saving: Option<f64>,
+    /// Largest |Q| of the day, voltage component.
+    pub q_abs_max_voltage: Option<f64>,
+    /// Critics' gradient norm before clipping.
+    pub critic_grad_norm: Option<f64>,
+    /// Actor's gradient norm before clipping.
+    pub actor_grad_norm: Option<f64>,
 }
 
-/// A learning-curve point: the deterministic policy on the evaluation days.
+/// The running means of one day's update statistics.
+#[derive(Default)]
+struct DayStats {
+    steps: u64,
+    updates: u64,
+    sums: [f64; 8],
+    last_alpha: Option<f64>,
+    q_abs_max: [f64; 2],
+}
+
+impl DayStats {
+    /// Adds one step's mean statistics of its `updates` updates.
+    fn add(&mut self, s: &rdrl::UpdateStats, updates: u64) {
+        let at = |v: &[f64], k: usize| v.get(k).copied().unwrap_or(f64::NAN);
+        let x = [
+            at(&s.critic_loss, 0),
+            at(&s.critic_loss, 1),
+            s.actor_loss,
+            s.entropy.unwrap_or(f64::NAN),
+            at(&s.q_mean, 0),
+            at(&s.q_mean, 1),
+            s.critic_grad_norm.unwrap_or(f64::NAN),
+            s.actor_grad_norm.unwrap_or(f64::NAN),
+        ];
+        for (a, v) in self.sums.iter_mut().zip(x) {
+            *a += v;
+        }
+        for (k, m) in self.q_abs_max.iter_mut().enumerate() {
+            *m = m.max(at(&s.q_abs_max, k));
+        }
+        self.last_alpha = s.alpha;
+        self.steps += 1;
+        self.updates += updates;
+    }
+
+    /// The day's row, and the statistics cleared for the next day.
+    fn take(&mut self, day: u64, saving_eur: f64, voltage_penalty: f64) -> TrainDay {
+        let d = std::mem::take(self);
+        let mean = |k: usize| (d.steps > 0).then(|| d.sums[k] / d.steps as f64);
+        let some = |v: f64| (d.steps > 0).then_some(v);
+        TrainDay {
+            day,
+            saving_eur,
+            voltage_penalty,
+            updates: d.updates,
+            critic_loss_saving: mean(0),
+            critic_loss_voltage: mean(1),
+            actor_loss: mean(2),
+            alpha: d.last_alpha,
+            entropy: mean(3),
+            q_mean_saving: mean(4),
+            q_mean_voltage: mean(5),
+            q_abs_max_saving: some(d.q_abs_max[0]),
+            q_abs_max_voltage: some(d.q_abs_max[1]),
+            critic_grad_norm: mean(6),
+            actor_grad_norm: mean(7),
+        }
+    }
+}
+
+/// A learning-curve point: the deterministic policy on a set of days.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CurvePoint {
     /// Training days done.
     pub days_trained: u64,
+    /// Which days: `validation` (every `eval_every_days`), or the run's evaluation set
+    /// (`test` or `validation`) for the last point.
+    pub days: String,
     /// Mean day return over the evaluation days.
     pub mean_return: f64,
     /// Mean day saving, €.
@@ -295,23 +420,11 @@ pub fn run(cfg: &RunConfig, world: &World, ctx: &RunContext<'_>) -> Result<RunSu
         message,
     };
     let days = world.eval_days(cfg);
-    let mut env = EssEnv::new(
-        &world.net,
-        Arc::clone(&world.series),
-        world.fleet.clone(),
-        days.clone(),
-        DayOrder::InOrder,
-    )
-    .map_err(|e| fail(e.to_string()))?;
-    let mpc = || {
-        Mpc::new(
-            &world.net,
-            &world.fleet,
-            Arc::clone(&world.series),
-            Forecast::TrainingMean,
-        )
-        .map_err(|e| fail(e.to_string()))
-    };
+    let task = cfg.raw().task;
+    let mut env = world
+        .env(task, days.clone(), DayOrder::InOrder)
+        .map_err(fail)?;
+    let mpc = || world.mpc(task).map_err(fail);
     let mut files: Vec<&str> = REQUIRED.to_vec();
     let (rows, exactness, earlier_wall, rate) = match cfg.raw().method {
         Method::Oracle | Method::OracleBand => {
@@ -319,12 +432,17 @@ pub fn run(cfg: &RunConfig, world: &World, ctx: &RunContext<'_>) -> Result<RunSu
                 Method::Oracle => crate::env::PENALTY,
                 _ => crate::policy::BAND_PENALTY,
             };
-            let (rows, gaps) =
-                run_oracle(world, &mut env, &days, penalty).map_err(|e| fail(e.to_string()))?;
+            let (rows, gaps) = run_oracle(world, &mut env, &days, penalty, task)
+                .map_err(|e| fail(e.to_string()))?;
             (rows, Some(gaps), 0.0, None)
         }
         Method::Mpc => {
             let rows = play_days(&mut env, &mut mpc()?, &days).map_err(|e| fail(e.to_string()))?;
+            (rows, None, 0.0, None)
+        }
+        Method::Drain => {
+            let rows = play_days(&mut env, &mut Drain::new(&world.fleet), &days)
+                .map_err(|e| fail(e.to_string()))?;
             (rows, None, 0.0, None)
         }
         Method::Sac | Method::Rdrl | Method::Brdrl => {
@@ -385,12 +503,13 @@ fn run_oracle(
     env: &mut EssEnv,
     days: &[usize],
     penalty_per_pu: f64,
+    task: Task,
 ) -> Result<(Vec<DayResult>, (f64, f64)), RunError> {
-    let disp = dispatcher_with_penalty(&world.net, &world.fleet, penalty_per_pu)
+    let disp = dispatcher_with(&world.net, &world.fleet, penalty_per_pu, 0.0)
         .map_err(|e| setup_err("oracle", e))?;
     let (mut rows, mut cone, mut v_gap) = (Vec::new(), 0.0f64, 0.0f64);
     for &d in days {
-        let plan = oracle_plan(&disp, &world.series, &world.fleet, d)
+        let plan = oracle_plan(&disp, &world.series, &world.fleet, d, task)
             .map_err(|e| setup_err("oracle", e))?;
         cone = cone.max(plan.cone_gap_pu);
         let buses = env.battery_buses().to_vec();
@@ -522,32 +641,30 @@ fn learn(
         .as_ref()
         .ok_or_else(|| fail("no learning table".into()))?;
     let space = world.fleet.action_space();
+    // The networks see the base action on the box's scale (the default view), and the
+    // residual spans the step's bounds: from any base, λ = 1 reaches both ends.
     let map = match raw.lambda {
         None => ResidualMap::full(space.clone()),
         Some(l) => ResidualMap::new(space.clone(), l).map_err(|e| fail(e.to_string()))?,
     }
-    .with_fit(BoundsFit::Scale);
-    let mut env = EssEnv::new(
-        &world.net,
-        Arc::clone(&world.series),
-        world.fleet.clone(),
-        world.series.train.clone(),
-        DayOrder::Random,
-    )
-    .map_err(|e| fail(e.to_string()))?;
-    let mut eval_env = EssEnv::new(
-        &world.net,
-        Arc::clone(&world.series),
-        world.fleet.clone(),
-        days.to_vec(),
-        DayOrder::InOrder,
-    )
-    .map_err(|e| fail(e.to_string()))?;
+    .with_fit(BoundsFit::Span);
+    let mut env = world
+        .env(raw.task, world.series.train.clone(), DayOrder::Random)
+        .map_err(fail)?;
+    let mut eval_env = world
+        .env(raw.task, days.to_vec(), DayOrder::InOrder)
+        .map_err(fail)?;
+    let validation = world.validation_days();
     let sac_cfg = SacConfig {
         actor_hidden: vec![learning.hidden; 2],
         critic_hidden: vec![learning.hidden; 2],
         gamma: 0.99,
         seed: raw.seed,
+        init_alpha: learning.init_alpha,
+        guards: Guards {
+            reward_scale: learning.reward_scale,
+            ..Guards::standard()
+        },
         ..SacConfig::default()
     };
     let mut sac = Sac::new(
@@ -562,6 +679,7 @@ fn learn(
         total_steps: total,
         learning_starts: learning.learning_starts_days * SLOTS as u64,
         buffer_capacity: total.min(1_000_000) as usize,
+        updates_per_step: learning.updates_per_step,
         seed: raw.seed,
         ..TrainConfig::default()
     };
@@ -585,27 +703,29 @@ fn learn(
     let mut last_ckpt = Instant::now();
     let evaluate = |trainer: &Trainer<'_, EssEnv, LearnBase, Sac>,
                     eval_env: &mut EssEnv,
-                    eval_base: &LearnBase|
+                    eval_base: &LearnBase,
+                    on: &[usize]|
      -> Result<Vec<DayResult>, RolloutError> {
         let mut policy = trainer
             .learner()
             .policy(eval_base.clone(), map.clone())
             .map_err(|e| RolloutError::Policy(Box::new(e)))?;
-        play_days(eval_env, &mut policy, days)
+        play_days(eval_env, &mut policy, on)
     };
+    let mut day_stats = DayStats::default();
     while !trainer.is_finished() {
         let rec = trainer.step().map_err(|e| fail(e.to_string()))?;
+        if let Some(u) = &rec.update {
+            day_stats.add(u, learning.updates_per_step as u64);
+        }
         let Some(ep) = rec.episode_end else { continue };
         let day = rows.train.len() as u64 + 1;
-        rows.train.push(TrainDay {
-            day,
-            saving_eur: ep.returns[0],
-            voltage_penalty: ep.returns[1],
-        });
+        rows.train
+            .push(day_stats.take(day, ep.returns[0], ep.returns[1]));
         if day.is_multiple_of(learning.eval_every_days) && day < learning.days {
-            let r =
-                evaluate(&trainer, &mut eval_env, &eval_base).map_err(|e| fail(e.to_string()))?;
-            rows.curve.push(curve_point(day, &r));
+            let r = evaluate(&trainer, &mut eval_env, &eval_base, &validation)
+                .map_err(|e| fail(e.to_string()))?;
+            rows.curve.push(curve_point(day, "validation", &r));
         }
         let rate = (trainer.steps_done() - steps_before) as f64
             / started.elapsed().as_secs_f64().max(1e-9);
@@ -639,8 +759,13 @@ fn learn(
     let steps_per_s =
         (trainer.steps_done() - steps_before) as f64 / started.elapsed().as_secs_f64().max(1e-9);
     let final_rows =
-        evaluate(&trainer, &mut eval_env, &eval_base).map_err(|e| fail(e.to_string()))?;
-    rows.curve.push(curve_point(learning.days, &final_rows));
+        evaluate(&trainer, &mut eval_env, &eval_base, days).map_err(|e| fail(e.to_string()))?;
+    let set = match raw.eval {
+        EvalSet::Test => "test",
+        EvalSet::Validation => "validation",
+    };
+    rows.curve
+        .push(curve_point(learning.days, set, &final_rows));
     let stage = trainer
         .learner()
         .policy(eval_base.clone(), map.clone())
@@ -660,10 +785,11 @@ fn learn(
     })
 }
 
-fn curve_point(days_trained: u64, rows: &[DayResult]) -> CurvePoint {
+fn curve_point(days_trained: u64, set: &str, rows: &[DayResult]) -> CurvePoint {
     let n = rows.len().max(1) as f64;
     CurvePoint {
         days_trained,
+        days: set.into(),
         mean_return: rows.iter().map(|r| r.day_return).sum::<f64>() / n,
         mean_saving_eur: rows.iter().map(|r| r.saving_eur).sum::<f64>() / n,
         violation_steps: rows.iter().map(|r| r.violation_steps).sum(),

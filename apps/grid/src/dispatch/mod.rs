@@ -87,6 +87,11 @@ pub struct Horizon<'a> {
     pub price_per_mwh: &'a [f64],
     /// Stored energy of each site before the first period, MWh.
     pub energy0_mwh: &'a [f64],
+    /// Stored energy each site must end the horizon with, MWh (`None`: free). A target
+    /// out of reach (farther from `energy0_mwh` than `T Δt p̄`, or outside the site's
+    /// limits) is moved to the nearest reachable energy, so that a rounding error in the
+    /// start energy never makes the program infeasible.
+    pub energy_end_mwh: Option<&'a [f64]>,
 }
 
 /// An optimal plan.
@@ -316,6 +321,15 @@ impl Dispatcher {
                 self.spec.sites.len()
             ));
         }
+        if let Some(end) = h.energy_end_mwh {
+            if end.len() != self.spec.sites.len() || end.iter().any(|e| !e.is_finite()) {
+                return bad(format!(
+                    "{} end energies (finite) for {} sites: {end:?}",
+                    end.len(),
+                    self.spec.sites.len()
+                ));
+            }
+        }
         for (c, (s, &e)) in self.spec.sites.iter().zip(h.energy0_mwh).enumerate() {
             let tol = 1e-9 * s.energy_max_mwh.max(1.0);
             if !(e >= s.energy_min_mwh - tol && e <= s.energy_max_mwh + tol) {
@@ -329,16 +343,28 @@ impl Dispatcher {
     }
 
     /// Adds the storage rows of period `t` (`p`, `e` columns at `col_p`, `col_e`, the
-    /// previous period's `e` at `prev_e`).
+    /// previous period's `e` at `prev_e`; `last` when it ends the horizon of `t_len`
+    /// periods, where [`Horizon::energy_end_mwh`] fixes `e`).
     fn storage_rows(
         &self,
         prog: &mut Program,
         cols: [usize; 2],
         prev_e: Option<usize>,
         h: &Horizon<'_>,
+        last: Option<usize>,
     ) {
         let s = self.base_mva;
         let [col_p, col_e] = cols;
+        if let (Some(t_len), Some(end)) = (last, h.energy_end_mwh) {
+            for (c, site) in self.spec.sites.iter().enumerate() {
+                let e0 = h.energy0_mwh[c].clamp(site.energy_min_mwh, site.energy_max_mwh);
+                let reach = t_len as f64 * self.spec.dt_h * site.power_max_mw;
+                let target = end[c]
+                    .clamp(e0 - reach, e0 + reach)
+                    .clamp(site.energy_min_mwh, site.energy_max_mwh);
+                prog.equal(Row::new(target / s).with(col_e + c, 1.0));
+            }
+        }
         for (c, site) in self.spec.sites.iter().enumerate() {
             let (p, e) = (col_p + c, col_e + c);
             // e_t − e_{t−1} − Δt p_t = 0 (per unit: MWh / base).
@@ -384,6 +410,7 @@ impl Dispatcher {
                 [col_p, col_e],
                 t.checked_sub(1).map(|p| p * per + n_s),
                 h,
+                (t + 1 == t_len).then_some(t_len),
             );
             let dt_cost = h.price_per_mwh[t] * self.spec.dt_h * s;
             for c in 0..n_s {
@@ -460,6 +487,7 @@ impl Dispatcher {
                 [col_p, col_e],
                 t.checked_sub(1).map(|p| p * per + 4 * m + n_s),
                 h,
+                (t + 1 == t_len).then_some(t_len),
             );
             let dt_cost = h.price_per_mwh[t] * self.spec.dt_h * s;
             for (k, b) in self.branches.iter().enumerate() {

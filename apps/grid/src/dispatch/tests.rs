@@ -44,6 +44,7 @@ fn the_linear_plan_of_a_hand_checked_case() {
         load_p_mw: &load,
         load_q_mvar: &q,
         price_per_mwh: &[10.0, 50.0],
+        energy_end_mwh: None,
         energy0_mwh: &[0.5],
     };
     let plan = d.plan(FlowModel::LinDistFlow, &h).unwrap();
@@ -51,6 +52,45 @@ fn the_linear_plan_of_a_hand_checked_case() {
     assert!((plan.power_mw[1][0] + 1.0).abs() < 1e-6, "{plan:?}");
     assert!((plan.energy_mwh[1][0] - 0.0).abs() < 1e-6);
     assert!((plan.objective - 15.0).abs() < 1e-5, "{}", plan.objective);
+}
+
+#[test]
+fn an_end_energy_makes_the_plan_return_and_an_unreachable_one_is_moved_within_reach() {
+    // The hand-checked case above, but the battery must end at its start (0.5 MWh):
+    // charge 0.5 MW at 10, discharge 0.5 MW at 50 (the only schedule returning to 0.5).
+    // Cost = 10 · 1.5 + 50 · 0.5 = 40. With 1 MWh asked of two hours it ends at 1 (full).
+    let d = Dispatcher::new(&chain(), spec(vec![])).unwrap();
+    let load = vec![vec![0.0, 0.0, 1.0]; 2];
+    let q = vec![vec![0.0; 3]; 2];
+    for (socp, model) in [
+        (false, FlowModel::LinDistFlow),
+        (true, FlowModel::BranchFlowSocp),
+    ] {
+        let mut h = Horizon {
+            load_p_mw: &load,
+            load_q_mvar: &q,
+            price_per_mwh: &[10.0, 50.0],
+            energy_end_mwh: Some(&[0.5]),
+            energy0_mwh: &[0.5],
+        };
+        let plan = d.plan(model, &h).unwrap();
+        assert!(
+            (plan.energy_mwh[1][0] - 0.5).abs() < 1e-6,
+            "{socp} {plan:?}"
+        );
+        assert!((plan.power_mw[0][0] - 0.5).abs() < 1e-5, "{socp} {plan:?}");
+        if !socp {
+            assert!((plan.objective - 40.0).abs() < 1e-5, "{}", plan.objective);
+        }
+        h.energy_end_mwh = Some(&[7.0]);
+        let plan = d.plan(model, &h).unwrap();
+        assert!(
+            (plan.energy_mwh[1][0] - 1.0).abs() < 1e-6,
+            "{socp} {plan:?}"
+        );
+        h.energy_end_mwh = Some(&[0.5, 0.5]);
+        assert!(d.plan(model, &h).is_err());
+    }
 }
 
 #[test]
@@ -76,6 +116,7 @@ fn the_band_penalty_moves_the_battery_and_the_socp_matches_ac_power_flow() {
         load_p_mw: &load,
         load_q_mvar: &q,
         price_per_mwh: &[1.0, 1.0],
+        energy_end_mwh: None,
         energy0_mwh: &[0.5],
     };
     let lin = d.plan(FlowModel::LinDistFlow, &h).unwrap();
@@ -117,6 +158,7 @@ fn bad_horizons_and_specs_are_refused_with_a_message() {
         load_p_mw: &load,
         load_q_mvar: &q,
         price_per_mwh: &[1.0],
+        energy_end_mwh: None,
         energy0_mwh: &[2.0],
     };
     let e = d.plan(FlowModel::LinDistFlow, &h).unwrap_err();

@@ -13,6 +13,7 @@ use ess::experiment::report::{read_runs, write_report};
 use ess::experiment::{
     run, EvalSet, Learning, Method, Preset, RawRun, Reproduction, RunConfig, RunContext, World,
 };
+use ess::task::Task;
 
 /// Battery dispatch on RL-ADN's 34-node feeder with residual deep RL.
 #[derive(Parser)]
@@ -57,13 +58,34 @@ enum MethodArg {
     Oracle,
     OracleBand,
     Mpc,
+    Drain,
     Sac,
     Rdrl,
     Brdrl,
 }
 
+#[derive(Copy, Clone, ValueEnum)]
+enum TaskArg {
+    /// RL-ADN's task: present price only, free end of day.
+    RlAdn,
+    /// Day-ahead prices known, each day ends at its start energy.
+    DayAhead,
+}
+
+impl From<TaskArg> for Task {
+    fn from(t: TaskArg) -> Task {
+        match t {
+            TaskArg::RlAdn => Task::RlAdn,
+            TaskArg::DayAhead => Task::DayAhead,
+        }
+    }
+}
+
 #[derive(Args)]
 struct TrainArgs {
+    /// The task.
+    #[arg(long, value_enum, default_value = "rl-adn")]
+    task: TaskArg,
     /// The method.
     #[arg(long, value_enum)]
     method: MethodArg,
@@ -88,9 +110,18 @@ struct TrainArgs {
     /// Days before the first update.
     #[arg(long, default_value_t = 10)]
     learning_starts_days: u64,
-    /// A learning-curve point every this many days.
-    #[arg(long, default_value_t = 250)]
+    /// A learning-curve point on the validation days every this many days.
+    #[arg(long, default_value_t = 50)]
     eval_every_days: u64,
+    /// SAC updates per environment step.
+    #[arg(long, default_value_t = 2)]
+    updates_per_step: usize,
+    /// Factor on the rewards the critics regress.
+    #[arg(long, default_value_t = 0.1)]
+    reward_scale: f64,
+    /// Initial SAC temperature α₀.
+    #[arg(long, default_value_t = 0.1)]
+    init_alpha: f64,
     /// Evaluate on the validation days (every tenth training day) instead of the test days.
     #[arg(long)]
     validation: bool,
@@ -106,6 +137,9 @@ struct ReproduceArgs {
     /// `quick` (about a minute) or `full` (the committed results: hours).
     #[arg(long, default_value = "quick")]
     preset: String,
+    /// Only these tasks (default: the preset's, both).
+    #[arg(long, value_enum, value_delimiter = ',')]
+    tasks: Vec<TaskArg>,
     /// Runs carried out at once.
     #[arg(long, default_value_t = 2)]
     jobs: usize,
@@ -154,11 +188,13 @@ fn train(args: TrainArgs) -> Result<()> {
         MethodArg::Oracle => Method::Oracle,
         MethodArg::OracleBand => Method::OracleBand,
         MethodArg::Mpc => Method::Mpc,
+        MethodArg::Drain => Method::Drain,
         MethodArg::Sac => Method::Sac,
         MethodArg::Rdrl => Method::Rdrl,
         MethodArg::Brdrl => Method::Brdrl,
     };
     let cfg = RunConfig::new(RawRun {
+        task: args.task.into(),
         method,
         seed: args.seed,
         lambda: args.lambda,
@@ -169,6 +205,9 @@ fn train(args: TrainArgs) -> Result<()> {
             hidden: args.hidden,
             learning_starts_days: args.learning_starts_days,
             eval_every_days: args.eval_every_days,
+            updates_per_step: args.updates_per_step,
+            reward_scale: args.reward_scale,
+            init_alpha: args.init_alpha,
         }),
         eval: if args.validation {
             EvalSet::Validation
@@ -197,7 +236,10 @@ fn train(args: TrainArgs) -> Result<()> {
 }
 
 fn reproduce(args: ReproduceArgs) -> Result<()> {
-    let preset = Preset::named(&args.preset).map_err(anyhow::Error::msg)?;
+    let mut preset = Preset::named(&args.preset).map_err(anyhow::Error::msg)?;
+    if !args.tasks.is_empty() {
+        preset = preset.on_tasks(args.tasks.iter().map(|&t| t.into()).collect());
+    }
     let repro = Reproduction::new(&preset).map_err(anyhow::Error::msg)?;
     if args.plan {
         let out = &args.run.store.out;

@@ -3,6 +3,7 @@
 //! checkpoint, within the machine's memory.
 
 use super::*;
+use rdrl::residual::BaseView;
 
 /// The base a residual stage learns on: AMBO (the paper's) or the droop.
 pub(super) enum LearningBase {
@@ -140,8 +141,14 @@ pub(super) fn learning_rows(
             BaseKind::Droop => LearningBase::Droop(droop_base(resolved).map_err(setup_err)?),
         })
     };
-    let lambda =
-        |l: f64| ResidualMap::new(space.clone(), l as f32).map_err(|e| setup_err(e.to_string()));
+    // The paper's runs show the networks the base action in Mvar (`BaseView::Raw`, the
+    // view of every stage stored before the view existed): Volt-Var's actions are of order
+    // one, and the committed results and run keys stay what they are.
+    let lambda = |l: f64| {
+        ResidualMap::new(space.clone(), l as f32)
+            .map(|m| m.with_base_view(BaseView::Raw))
+            .map_err(|e| setup_err(e.to_string()))
+    };
     let stage = StageRun {
         resolved,
         ctx,
