@@ -14,6 +14,7 @@ use ess::data::{feeder, Series};
 use ess::env::{DayOrder, EssEnv};
 use ess::fleet::Fleet;
 use ess::policy::{dispatcher, oracle_plan, Forecast, Mpc};
+use ess::task::Task;
 use rdrl::Environment;
 
 fn bench_ess(c: &mut Criterion) {
@@ -43,7 +44,14 @@ fn bench_ess(c: &mut Criterion) {
             st
         })
     });
-    let mpc = Mpc::new(&net, &fleet, Arc::clone(&series), Forecast::TrainingMean).expect("mpc");
+    let mpc = Mpc::new(
+        &net,
+        &fleet,
+        Arc::clone(&series),
+        Forecast::TrainingMean,
+        Task::RlAdn,
+    )
+    .expect("mpc");
     let day = series.test[0];
     let start = fleet.start_energy_kwh();
     group.bench_function("mpc_plan_96", |b| {
@@ -55,7 +63,7 @@ fn bench_ess(c: &mut Criterion) {
     let disp = dispatcher(&net, &fleet).expect("dispatcher");
     group.sample_size(10);
     group.bench_function("oracle_day", |b| {
-        b.iter(|| oracle_plan(&disp, &series, &fleet, day).expect("plan"))
+        b.iter(|| oracle_plan(&disp, &series, &fleet, day, Task::RlAdn).expect("plan"))
     });
     group.finish();
 }

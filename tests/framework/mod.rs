@@ -1,5 +1,6 @@
 //! Integration tests of the `rdrl` framework (owned by the framework work).
 
+mod base_view;
 mod common;
 mod components;
 mod episodic;

@@ -9,6 +9,7 @@ use ess::env::{DayOrder, EssEnv};
 use ess::evaluate::play_day;
 use ess::fleet::Fleet;
 use ess::policy::{dispatcher, oracle_plan, Forecast, Mpc, PlanPolicy};
+use ess::task::Task;
 use rdrl::ConstantBase;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -25,8 +26,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         DayOrder::InOrder,
     )?;
     let mut idle = ConstantBase::new(vec![0.0; 5]);
-    let mut mpc = Mpc::new(&net, &fleet, Arc::clone(&series), Forecast::TrainingMean)?;
-    let mut perfect = Mpc::new(&net, &fleet, Arc::clone(&series), Forecast::Perfect)?;
+    let mut mpc = Mpc::new(
+        &net,
+        &fleet,
+        Arc::clone(&series),
+        Forecast::TrainingMean,
+        Task::RlAdn,
+    )?;
+    let mut perfect = Mpc::new(
+        &net,
+        &fleet,
+        Arc::clone(&series),
+        Forecast::Perfect,
+        Task::RlAdn,
+    )?;
     let disp = dispatcher(&net, &fleet)?;
     println!(
         "date        idle_viol  mpc_eur  mpc_pen  mpcP_eur  oracle_eur  oracle_pen  socp_obj  gap"
@@ -39,7 +52,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         t_mpc += t0.elapsed().as_secs_f64();
         let p = play_day(&mut env, &mut perfect, d)?;
         let t0 = Instant::now();
-        let plan = oracle_plan(&disp, &series, &fleet, d)?;
+        let plan = oracle_plan(&disp, &series, &fleet, d, Task::RlAdn)?;
         t_oracle += t0.elapsed().as_secs_f64();
         let o = play_day(&mut env, &mut PlanPolicy::new(&plan), d)?;
         println!(

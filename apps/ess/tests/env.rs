@@ -7,6 +7,7 @@ use ess::data::{feeder, Series, DT_H, SLOTS};
 use ess::env::{voltage_penalty, DayOrder, EssEnv};
 use ess::fleet::Fleet;
 use ess::policy::{Forecast, Mpc};
+use ess::task::Task;
 use grid::pf::{Injections, PfOptions, PowerFlow};
 use rand::{Rng, SeedableRng};
 use rdrl::{BaseInput, BasePolicy, Checkpoint, Environment, SeededRng};
@@ -153,7 +154,14 @@ fn same_seed_same_days_and_a_restored_state_continues_exactly() {
 fn the_mpc_plan_is_feasible_on_its_own_model_and_its_first_action_within_bounds() {
     let (net, series) = setup();
     let fleet = Fleet::rl_adn();
-    let mpc = Mpc::new(&net, &fleet, Arc::clone(&series), Forecast::TrainingMean).unwrap();
+    let mpc = Mpc::new(
+        &net,
+        &fleet,
+        Arc::clone(&series),
+        Forecast::TrainingMean,
+        Task::RlAdn,
+    )
+    .unwrap();
     let day = series.test[0];
     let energy = vec![450.0, 200.0, 800.0, 600.0, 333.0];
     let plan = mpc.plan(day, 40, &energy).unwrap();
@@ -194,4 +202,68 @@ fn the_mpc_plan_is_feasible_on_its_own_model_and_its_first_action_within_bounds(
         "{a:?}"
     );
     let _ = bounds;
+}
+
+#[test]
+fn a_day_ahead_day_ends_at_its_start_energy_whatever_the_actions_and_sees_the_day_prices() {
+    let (net, series) = setup();
+    let pool = series.train.clone();
+    let fleet = Fleet::rl_adn();
+    let start = fleet.start_energy_kwh();
+    let mut env = EssEnv::new(
+        &net,
+        Arc::clone(&series),
+        fleet.clone(),
+        pool,
+        DayOrder::Random,
+    )
+    .unwrap()
+    .with_task(Task::DayAhead);
+    assert_eq!(env.observation_dim(), 45 + 24);
+    let mut rng = SeededRng::seed_from_u64(5);
+    for day in 0..3 {
+        let mut obs = env.reset(Some(day)).unwrap();
+        let d = &series.days[env.state().day];
+        for t in 0..SLOTS {
+            assert_eq!(obs.len(), 69);
+            // The j-th look-ahead value is the price of slot t + 4 j (÷ 100), 0 past the day.
+            for j in 1..=24 {
+                let want = d.price.get(t + 4 * j).map_or(0.0, |p| (p / 100.0) as f32);
+                assert_eq!(obs[44 + j], want, "slot {t}, hour {j}");
+            }
+            // Anything, far outside the box included: full power, either way, by day 0's
+            // halves, random on the others.
+            let a: Vec<f32> = (0..5)
+                .map(|_| match day {
+                    0 if t < 48 => 2000.0,
+                    0 => -2000.0,
+                    _ => rng.gen_range(-2000.0f32..2000.0),
+                })
+                .collect();
+            let st = env.step(&a).unwrap();
+            obs = st.obs;
+        }
+        for (e, s) in env.state().energy_kwh.iter().zip(&start) {
+            let slack = ess::task::RETURN_SLACK_KW * DT_H;
+            assert!(
+                (e - s).abs() <= slack + 1e-9,
+                "day {day}: ended at {e} kWh, started {s}"
+            );
+        }
+    }
+    // The day-ahead MPC plans to end at the start energy from any state it can return from.
+    let mpc = Mpc::new(
+        &net,
+        &fleet,
+        Arc::clone(&series),
+        Forecast::DayAheadPrice,
+        Task::DayAhead,
+    )
+    .unwrap();
+    let energy = vec![450.0, 200.0, 800.0, 600.0, 333.0];
+    let plan = mpc.plan(series.test[0], 40, &energy).unwrap();
+    for (k, s) in start.iter().enumerate() {
+        let end = plan.energy_mwh.last().unwrap()[k] * 1000.0;
+        assert!((end - s).abs() < 1e-4, "battery {k} ends at {end}");
+    }
 }

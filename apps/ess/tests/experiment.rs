@@ -10,6 +10,7 @@ use ess::env::{DayOrder, EssEnv};
 use ess::evaluate::play_day;
 use ess::experiment::{run, EvalSet, Learning, Method, RawRun, RunConfig, RunContext, World};
 use ess::policy::{dispatcher, oracle_plan, Forecast, Mpc, PlanPolicy};
+use ess::task::Task;
 
 fn temp(tag: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("ess-{tag}-{}", std::process::id()));
@@ -22,45 +23,58 @@ fn temp(tag: &str) -> PathBuf {
 fn the_oracle_is_never_below_the_mpc_on_the_ac_model() {
     let world = World::embedded().unwrap();
     let days: Vec<usize> = world.series.test.iter().copied().step_by(9).collect();
-    let mut env = EssEnv::new(
-        &world.net,
-        Arc::clone(&world.series),
-        world.fleet.clone(),
-        days.clone(),
-        DayOrder::InOrder,
-    )
-    .unwrap();
     let disp = dispatcher(&world.net, &world.fleet).unwrap();
-    for &d in &days {
-        let plan = oracle_plan(&disp, &world.series, &world.fleet, d).unwrap();
-        assert!(
-            plan.cone_gap_pu < 1e-5,
-            "relaxation not tight: {}",
-            plan.cone_gap_pu
-        );
-        let oracle = play_day(&mut env, &mut PlanPolicy::new(&plan), d).unwrap();
-        for forecast in [Forecast::TrainingMean, Forecast::Perfect] {
-            let mut mpc = Mpc::new(
-                &world.net,
-                &world.fleet,
-                Arc::clone(&world.series),
-                forecast,
-            )
-            .unwrap();
-            let m = play_day(&mut env, &mut mpc, d).unwrap();
+    for task in Task::ALL {
+        let mut env = EssEnv::new(
+            &world.net,
+            Arc::clone(&world.series),
+            world.fleet.clone(),
+            days.clone(),
+            DayOrder::InOrder,
+        )
+        .unwrap()
+        .with_task(task);
+        for &d in &days {
+            let plan = oracle_plan(&disp, &world.series, &world.fleet, d, task).unwrap();
             assert!(
-                oracle.day_return >= m.day_return - 1e-6,
-                "{}: oracle {} < MPC ({forecast:?}) {}",
-                oracle.date,
-                oracle.day_return,
-                m.day_return
+                plan.cone_gap_pu < 1e-5,
+                "relaxation not tight: {}",
+                plan.cone_gap_pu
             );
+            let oracle = play_day(&mut env, &mut PlanPolicy::new(&plan), d).unwrap();
+            for forecast in [
+                Forecast::TrainingMean,
+                Forecast::DayAheadPrice,
+                Forecast::Perfect,
+            ] {
+                let mut mpc = Mpc::new(
+                    &world.net,
+                    &world.fleet,
+                    Arc::clone(&world.series),
+                    forecast,
+                    task,
+                )
+                .unwrap();
+                let m = play_day(&mut env, &mut mpc, d).unwrap();
+                assert!(
+                    oracle.day_return >= m.day_return - 1e-6,
+                    "{task:?} {}: oracle {} < MPC ({forecast:?}) {}",
+                    oracle.date,
+                    oracle.day_return,
+                    m.day_return
+                );
+            }
         }
     }
 }
 
 fn tiny(method: Method, lambda: Option<f32>) -> RunConfig {
+    tiny_in(Task::RlAdn, method, lambda)
+}
+
+fn tiny_in(task: Task, method: Method, lambda: Option<f32>) -> RunConfig {
     RunConfig::new(RawRun {
+        task,
         method,
         seed: if method.learns() { 1 } else { 0 },
         lambda,
@@ -71,6 +85,9 @@ fn tiny(method: Method, lambda: Option<f32>) -> RunConfig {
             hidden: 8,
             learning_starts_days: 1,
             eval_every_days: 2,
+            updates_per_step: 2,
+            reward_scale: 0.1,
+            init_alpha: 0.1,
         }),
         eval: EvalSet::Test,
         eval_limit: Some(2),
@@ -85,7 +102,7 @@ fn bytes(dir: &Path, file: &str) -> Vec<u8> {
 #[test]
 fn an_interrupted_learning_run_resumes_to_the_same_bytes() {
     let world = World::embedded().unwrap();
-    let cfg = tiny(Method::Rdrl, Some(0.3));
+    let cfg = tiny_in(Task::DayAhead, Method::Rdrl, Some(0.3));
     let whole = temp("whole");
     run(&cfg, &world, &RunContext::quiet(&whole)).unwrap();
     // Interrupt after day 3 (the progress callback is called before that day's checkpoint,
@@ -114,6 +131,34 @@ fn an_interrupted_learning_run_resumes_to_the_same_bytes() {
     for f in ["days.csv", "train.csv", "curve.csv"] {
         assert_eq!(bytes(&a, f), bytes(&b, f), "{f}");
     }
+    // The training rows carry the updates' diagnostics from the first day with updates,
+    // and the curve has its validation point before the last one on the run's days.
+    let train = String::from_utf8(bytes(&a, "train.csv")).unwrap();
+    let header = train.lines().next().unwrap();
+    for field in [
+        "alpha",
+        "entropy",
+        "critic_loss_saving",
+        "q_mean_voltage",
+        "actor_grad_norm",
+    ] {
+        assert!(header.split(',').any(|h| h == field), "{header}");
+    }
+    let day2: Vec<&str> = train.lines().nth(2).unwrap().split(',').collect();
+    assert_eq!(day2[3], "192", "96 steps × 2 updates on day 2: {day2:?}");
+    assert!(
+        day2.iter()
+            .skip(4)
+            .all(|v| v.parse::<f64>().is_ok_and(f64::is_finite)),
+        "{day2:?}"
+    );
+    let curve = String::from_utf8(bytes(&a, "curve.csv")).unwrap();
+    let sets: Vec<&str> = curve
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(1).unwrap())
+        .collect();
+    assert_eq!(sets, ["validation", "test"]);
     // The stage's tensors and metadata (safetensors writes its header's metadata in hash
     // order, so the file's bytes may differ where its content does not).
     let stage = |d: &Path| rdrl::Checkpoint::from_bytes(&bytes(d, "stage.safetensors")).unwrap();
@@ -150,7 +195,7 @@ fn a_boosted_run_needs_its_first_stage_and_a_foreign_folder_is_left_alone() {
     let e = run(&boost, &world, &RunContext::quiet(&out)).unwrap_err();
     assert!(
         e.to_string()
-            .contains("needs the finished run `rdrl-l0.3-d4-e2-s1`"),
+            .contains("needs the finished run `rl-adn-rdrl-l0.3-d4-e2-s1`"),
         "{e}"
     );
     run(
@@ -200,8 +245,13 @@ fn committed_days(run: &str, k: usize) -> String {
 fn the_committed_mpc_and_oracle_days_are_recomputed_byte_for_byte() {
     let world = World::embedded().unwrap();
     let out = temp("golden");
-    for (method, run_name) in [(Method::Mpc, "mpc"), (Method::Oracle, "oracle")] {
-        let cfg = tiny(method, None);
+    for (task, method, run_name) in [
+        (Task::RlAdn, Method::Mpc, "rl-adn-mpc"),
+        (Task::RlAdn, Method::Oracle, "rl-adn-oracle"),
+        (Task::DayAhead, Method::Mpc, "day-ahead-mpc"),
+        (Task::DayAhead, Method::Oracle, "day-ahead-oracle"),
+    ] {
+        let cfg = tiny_in(task, method, None);
         run(&cfg, &world, &RunContext::quiet(&out)).unwrap();
         let mine = std::fs::read_to_string(out.join(cfg.name()).join("days.csv")).unwrap();
         assert_eq!(mine, committed_days(run_name, 2), "{run_name}");

@@ -8,4 +8,4 @@ pub mod run;
 
 pub use config::{EvalSet, Learning, Method, RawRun, RunConfig};
 pub use plan::{Preset, Reproduction};
-pub use run::{run, RunContext, RunError, RunSummary, World};
+pub use run::{run, standing, RunContext, RunError, RunSummary, Standing, World};

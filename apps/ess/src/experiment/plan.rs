@@ -148,11 +148,53 @@ pub fn best_lambda(sweep: &[RunSummary]) -> Option<f32> {
 }
 
 impl Reproduction {
-    /// The tasks of `preset`: for each of its tasks, the whole comparison.
+    /// The steps of `preset`: for each of its tasks, the whole comparison, ordered by
+    /// phase across the tasks (the model-based runs of every task, then the sweeps, the
+    /// RDRL runs, SAC, BRDRL), so that workers take the runs the report needs first.
     pub fn new(preset: &Preset) -> Result<Reproduction, String> {
-        let mut tasks = Vec::new();
+        let mut per_task = Vec::new();
         for &task in &preset.tasks {
-            Self::add_task(preset, task, &mut tasks)?;
+            let mut steps = Vec::new();
+            Self::add_task(preset, task, &mut steps)?;
+            per_task.push(steps);
+        }
+        // Each task's steps come in the same phases; interleave them phase by phase and
+        // renumber the dependencies.
+        let phase = |label: &str, deps: &[usize]| -> usize {
+            match () {
+                _ if label.contains("-brdrl-") => 4,
+                _ if label.contains("-sac-") => 3,
+                _ if label.contains("-rdrl-") && !deps.is_empty() => 2,
+                _ if label.contains("-rdrl-") => 1,
+                _ => 0,
+            }
+        };
+        let mut order: Vec<(usize, usize, usize)> = Vec::new(); // (phase, task, index)
+        for (k, steps) in per_task.iter().enumerate() {
+            for (i, s) in steps.iter().enumerate() {
+                order.push((phase(&s.label, &s.deps), k, i));
+            }
+        }
+        order.sort();
+        let mut at = vec![Vec::new(); per_task.len()];
+        for (k, steps) in per_task.iter().enumerate() {
+            at[k] = vec![0; steps.len()];
+        }
+        for (n, &(_, k, i)) in order.iter().enumerate() {
+            at[k][i] = n;
+        }
+        let mut slots: Vec<Vec<Option<Step>>> = per_task
+            .into_iter()
+            .map(|v| v.into_iter().map(Some).collect())
+            .collect();
+        let mut tasks = Vec::with_capacity(order.len());
+        for &(_, k, i) in &order {
+            let mut s = slots[k][i].take().ok_or("a step placed twice")?;
+            s.deps = s.deps.iter().map(|&d| at[k][d]).collect();
+            if s.deps.iter().any(|&d| d >= tasks.len()) {
+                return Err(format!("{} would wait for a later step", s.label));
+            }
+            tasks.push(s);
         }
         Ok(Reproduction { tasks })
     }

@@ -1,18 +1,18 @@
-//! The report of finished runs: the table (saving, share of the oracle's saving, gap
-//! closed, voltage violations, energy moved; mean ± standard deviation over seeds), the
-//! λ sweep and the learning curves.
+//! The report of finished runs, per task: the table (saving, share of the band-holding
+//! oracle's saving, penalty, return, gap closed, voltage violations, energy moved; mean ±
+//! standard deviation over seeds), the λ sweep and the learning curves.
 //!
 //! Every run folder is checked against its manifest before it is read (an edited file is
 //! refused, not reported), and the table takes only runs on the test days.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::fmt::Write as _;
 use std::path::Path;
 
 use runs::plot::{line_chart, Chart, Series as Line};
 use runs::store;
 
-use super::config::{EvalSet, Method};
+use super::config::{EvalSet, Method, Task};
 use super::run::{CurvePoint, RunSummary};
 
 /// A report that could not be made.
@@ -113,184 +113,290 @@ fn mean_std(x: &[f64]) -> (f64, f64) {
     )
 }
 
-/// A method's row: its label and the runs (seeds) behind it.
-fn label(s: &RunSummary) -> String {
-    let r = s.config.raw();
-    match (r.first_lambda, r.lambda) {
-        (Some(a), Some(b)) => format!("{} (λ {a} + {b})", r.method.name().to_uppercase()),
-        (None, Some(l)) => format!("{} (λ {l})", r.method.name().to_uppercase()),
-        _ => r.method.name().to_uppercase(),
+/// `x` with `digits` decimals, or `–` when it is not a finite number.
+fn num(x: f64, digits: usize) -> String {
+    if x.is_finite() {
+        format!("{x:.digits$}")
+    } else {
+        "–".into()
     }
 }
 
-/// Writes `report.md` and `curves.svg` into `out` and returns the markdown.
-pub fn write_report(out: &Path, runs: &[FinishedRun]) -> Result<String, ReportError> {
-    let test: Vec<&FinishedRun> = runs
-        .iter()
-        .filter(|r| r.summary.config.raw().eval == EvalSet::Test)
-        .collect();
-    let oracle = test
-        .iter()
-        .find(|r| r.summary.config.raw().method == Method::Oracle)
-        .map(|r| r.summary.saving_eur);
-    let mpc = test
-        .iter()
-        .find(|r| r.summary.config.raw().method == Method::Mpc)
-        .map(|r| r.summary.saving_eur);
-    let mut groups: BTreeMap<(Method, String), Vec<&RunSummary>> = BTreeMap::new();
-    let mut lowest: BTreeMap<(Method, String), f64> = BTreeMap::new();
-    for r in &test {
-        let key = (r.summary.config.raw().method, label(&r.summary));
-        let v = lowest.entry(key.clone()).or_insert(f64::INFINITY);
-        *v = v.min(r.v_min_pu);
-        groups.entry(key).or_default().push(&r.summary);
+/// A share `x / of` in per cent, or `–` when the reference is missing or not positive.
+fn percent(x: f64, of: Option<f64>) -> String {
+    match of {
+        Some(o) if o.is_finite() && o > 0.0 && x.is_finite() => format!("{:.1} %", 100.0 * x / o),
+        _ => "–".into(),
     }
-    let days = test.first().map_or(0, |r| r.summary.days);
+}
+
+/// A method's row label: method, λ and (learning runs) training days.
+fn label(s: &RunSummary) -> String {
+    let r = s.config.raw();
+    let mut l = r.method.name().to_uppercase();
+    match (r.first_lambda, r.lambda) {
+        (Some(a), Some(b)) => l += &format!(" (λ {a} + {b})"),
+        (None, Some(b)) => l += &format!(" (λ {b})"),
+        _ => {}
+    }
+    if let Some(learning) = &r.learning {
+        match r.first_days {
+            Some(f) => l += &format!(", {f} + {} days", learning.days),
+            None => l += &format!(", {} days", learning.days),
+        }
+    }
+    l
+}
+
+/// What makes runs the same experiment: the whole configuration but the seed. Runs of
+/// other settings are other rows, never averaged together as if they were seeds.
+fn group_key(s: &RunSummary) -> String {
+    let mut raw = s.config.raw().clone();
+    raw.seed = 0;
+    serde_json::to_string(&raw).unwrap_or_default()
+}
+
+/// The return of a summary: `Σ saving + Σ penalty`, €.
+fn day_return(s: &RunSummary) -> f64 {
+    s.saving_eur + s.voltage_penalty
+}
+
+/// Writes `report.md` and one `curves-<task>.svg` per task into `out` and returns the
+/// markdown.
+pub fn write_report(out: &Path, runs: &[FinishedRun]) -> Result<String, ReportError> {
     let mut md = String::new();
     let _ = writeln!(
         md,
-        "# Battery dispatch on RL-ADN's 34-node feeder: results\n"
+        "# Battery dispatch on RL-ADN's 34-node feeder: results\n\n\
+         Per task, on its test days. Saving: Σ ρ Δt (P⁰ − P) at the substation (€); penalty: Σ of the \
+         reward's voltage term (€ {} per p.u. outside [0.95, 1.05] per battery bus and step); return = saving + penalty; \
+         mean ± std over seeds (runs that differ in anything but the seed are separate rows). Share: of the band-holding \
+         oracle's saving. Gap closed: (return − MPC's) / (band-holding oracle's − MPC's), the same formula for every row, \
+         `–` where a reference run is missing. Worst seed: the lowest return of any seed minus the MPC's. Violations: steps \
+         with a battery bus farther outside the band than {} p.u., days with any, and the lowest battery-bus voltage of \
+         any seed.\n",
+        crate::env::PENALTY,
+        crate::env::VIOLATION_TOL_PU
     );
-    let _ = writeln!(
-        md,
-        "{days} test days. Saving: Σ over the test days of ρ Δt (P⁰ − P) at the substation (€), mean ± std over seeds. \
-         Share: of the oracle's saving. Gap closed: (saving − MPC's) / (oracle's − MPC's) for the residual methods, \
-         saving / oracle's for the others (their own gap is the whole saving). Violations: steps with a battery bus \
-         outside [0.95, 1.05] p.u. (summed over the test days, counted strictly: a voltage on the band's edge to the solver's \
-         tolerance counts), days with any, and the lowest battery-bus voltage of any seed.\n"
-    );
-    let _ = writeln!(
-        md,
-        "| method | seeds | saving (€) | share of oracle | gap closed | penalty | violation steps | violation days | lowest V (p.u.) | energy moved (MWh) | train steps/s |"
-    );
-    let _ = writeln!(
-        md,
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
-    );
-    for ((method, name), runs) in &groups {
-        let f =
-            |g: fn(&RunSummary) -> f64| mean_std(&runs.iter().map(|s| g(s)).collect::<Vec<_>>());
-        let (saving, sd) = f(|s| s.saving_eur);
-        let share = oracle
-            .map(|o| format!("{:.1} %", 100.0 * saving / o))
-            .unwrap_or("–".into());
-        let closed = match (method, oracle, mpc) {
-            (Method::Rdrl | Method::Brdrl, Some(o), Some(m)) => {
-                format!("{:.1} %", 100.0 * (saving - m) / (o - m))
-            }
-            (_, Some(o), _) => format!("{:.1} %", 100.0 * saving / o),
-            _ => "–".into(),
-        };
-        let (pen, _) = f(|s| s.voltage_penalty);
-        let (vs, _) = f(|s| s.violation_steps as f64);
-        let (vd, _) = f(|s| s.violation_days as f64);
-        let (mwh, _) = f(|s| s.energy_moved_mwh);
-        let rate = runs
-            .iter()
-            .filter_map(|s| s.train_steps_per_s)
-            .collect::<Vec<_>>();
-        let rate = if rate.is_empty() {
-            "–".into()
-        } else {
-            format!("{:.0}", mean_std(&rate).0)
-        };
-        let _ = writeln!(
-            md,
-            "| {name} | {} | {saving:.1} ± {sd:.1} | {share} | {closed} | {pen:.2} | {vs:.1} | {vd:.1} | {:.4} | {mwh:.1} | {rate} |",
-            runs.len(),
-            lowest[&(*method, name.clone())]
-        );
-    }
-    let sweep: Vec<&RunSummary> = runs
-        .iter()
-        .map(|r| &r.summary)
-        .filter(|s| s.config.raw().eval == EvalSet::Validation)
-        .collect();
-    if !sweep.is_empty() {
-        let _ = writeln!(
-            md,
-            "\n## λ sweep (RDRL, seed 0, validation days: every tenth training day; MPC and oracle on the same days)\n"
-        );
-        let _ = writeln!(
-            md,
-            "| run | training days | validation return | saving (€) | penalty | violation steps |"
-        );
-        let _ = writeln!(md, "|---|---:|---:|---:|---:|---:|");
-        for s in &sweep {
-            let r = s.config.raw();
-            let _ = writeln!(
-                md,
-                "| {} | {} | {:.2} | {:.2} | {:.2} | {} |",
-                label(s),
-                r.learning
-                    .as_ref()
-                    .map_or("–".into(), |l| l.days.to_string()),
-                s.saving_eur + s.voltage_penalty,
-                s.saving_eur,
-                s.voltage_penalty,
-                s.violation_steps
-            );
-        }
-        if let Some(best) =
-            super::plan::best_lambda(&sweep.iter().map(|s| (*s).clone()).collect::<Vec<_>>())
-        {
-            let _ = writeln!(md, "\nChosen: λ = {best}.");
-        }
+    let tasks: BTreeSet<Task> = runs.iter().map(|r| r.summary.config.raw().task).collect();
+    for task in tasks {
+        task_section(out, runs, task, &mut md)?;
     }
     let _ = writeln!(md, "\n## Runs\n\n| run | code |\n|---|---|");
     for r in runs {
         let _ = writeln!(md, "| {} | {} |", r.summary.name, r.summary.code.describe());
     }
-    // Learning curves: the mean over seeds of each method's evaluation points.
-    let mut lines: BTreeMap<String, BTreeMap<u64, Vec<f64>>> = BTreeMap::new();
+    runs::io::write_atomic(&out.join("report.md"), md.as_bytes())?;
+    Ok(md)
+}
+
+/// The single run of `method` on `eval` in `task`, if exactly one.
+fn reference<'a>(
+    runs: &'a [&FinishedRun],
+    method: Method,
+    eval: EvalSet,
+) -> Option<&'a RunSummary> {
+    let mut it = runs.iter().map(|r| &r.summary).filter(|s| {
+        let c = s.config.raw();
+        c.method == method && c.eval == eval && c.eval_limit.is_none()
+    });
+    let first = it.next()?;
+    it.next().is_none().then_some(first)
+}
+
+fn task_section(
+    out: &Path,
+    all: &[FinishedRun],
+    task: Task,
+    md: &mut String,
+) -> Result<(), ReportError> {
+    let runs: Vec<&FinishedRun> = all
+        .iter()
+        .filter(|r| r.summary.config.raw().task == task)
+        .collect();
+    let test: Vec<&FinishedRun> = runs
+        .iter()
+        .copied()
+        .filter(|r| r.summary.config.raw().eval == EvalSet::Test)
+        .collect();
+    let band = reference(&test, Method::OracleBand, EvalSet::Test);
+    let mpc = reference(&test, Method::Mpc, EvalSet::Test);
+    let gap = |ret: f64| match (band, mpc) {
+        (Some(b), Some(m)) if day_return(b) > day_return(m) => {
+            percent(ret - day_return(m), Some(day_return(b) - day_return(m)))
+        }
+        _ => "–".into(),
+    };
+    let mut groups: BTreeMap<(Method, String), Vec<&FinishedRun>> = BTreeMap::new();
     for r in &test {
-        for p in &r.curve {
-            lines
-                .entry(label(&r.summary))
-                .or_default()
-                .entry(p.days_trained)
-                .or_default()
-                .push(p.mean_saving_eur);
+        groups
+            .entry((r.summary.config.raw().method, group_key(&r.summary)))
+            .or_default()
+            .push(r);
+    }
+    let days = test.first().map_or(0, |r| r.summary.days);
+    let _ = writeln!(md, "\n## Task `{}` ({days} test days)\n", task.name());
+    let _ = writeln!(
+        md,
+        "| method | seeds | saving (€) | share of band oracle | penalty (€) | return (€) | gap closed | worst seed vs MPC (€) | violation steps | violation days | lowest V (p.u.) | energy moved (MWh) | train steps/s |"
+    );
+    let _ = writeln!(
+        md,
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
+    );
+    for ((_, _), rs) in &groups {
+        let s: Vec<&RunSummary> = rs.iter().map(|r| &r.summary).collect();
+        let f = |g: fn(&RunSummary) -> f64| mean_std(&s.iter().map(|x| g(x)).collect::<Vec<_>>());
+        let (saving, sd) = f(|x| x.saving_eur);
+        let (pen, _) = f(|x| x.voltage_penalty);
+        let (ret, ret_sd) = f(day_return);
+        let worst = s
+            .iter()
+            .map(|x| day_return(x))
+            .fold(f64::INFINITY, f64::min);
+        let worst = mpc.map_or("–".into(), |m| num(worst - day_return(m), 1));
+        let (vs, _) = f(|x| x.violation_steps as f64);
+        let (vd, _) = f(|x| x.violation_days as f64);
+        let (mwh, _) = f(|x| x.energy_moved_mwh);
+        let lowest = rs.iter().map(|r| r.v_min_pu).fold(f64::INFINITY, f64::min);
+        let rate: Vec<f64> = s.iter().filter_map(|x| x.train_steps_per_s).collect();
+        let rate = if rate.is_empty() {
+            "–".into()
+        } else {
+            num(mean_std(&rate).0, 0)
+        };
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} ± {} | {} | {} | {} ± {} | {} | {worst} | {} | {} | {} | {} | {rate} |",
+            label(s[0]),
+            s.len(),
+            num(saving, 1),
+            num(sd, 1),
+            percent(saving, band.map(|b| b.saving_eur)),
+            num(pen, 1),
+            num(ret, 1),
+            num(ret_sd, 1),
+            gap(ret),
+            num(vs, 1),
+            num(vd, 1),
+            num(lowest, 4),
+            num(mwh, 1),
+        );
+    }
+    let validation: Vec<&RunSummary> = runs
+        .iter()
+        .map(|r| &r.summary)
+        .filter(|s| s.config.raw().eval == EvalSet::Validation)
+        .collect();
+    let sweep: Vec<RunSummary> = validation
+        .iter()
+        .filter(|s| s.config.raw().method == Method::Rdrl)
+        .map(|s| (*s).clone())
+        .collect();
+    if !validation.is_empty() {
+        let _ = writeln!(
+            md,
+            "\n### λ sweep (RDRL, seed 0, on the validation days: every tenth training day)\n"
+        );
+        let _ = writeln!(
+            md,
+            "| run | validation return (€) | saving (€) | penalty (€) | violation steps |"
+        );
+        let _ = writeln!(md, "|---|---:|---:|---:|---:|");
+        for s in &validation {
+            let _ = writeln!(
+                md,
+                "| {} | {} | {} | {} | {} |",
+                label(s),
+                num(day_return(s), 2),
+                num(s.saving_eur, 2),
+                num(s.voltage_penalty, 2),
+                s.violation_steps
+            );
+        }
+        if let Some(best) = super::plan::best_lambda(&sweep) {
+            let _ = writeln!(md, "\nChosen: λ = {best}.");
         }
     }
-    let mut series: Vec<Line> = lines
-        .into_iter()
-        .enumerate()
-        .map(|(k, (name, pts))| Line {
-            name,
+    let val_ref = |method| {
+        let v: Vec<&FinishedRun> = runs
+            .iter()
+            .copied()
+            .filter(|r| r.summary.config.raw().eval == EvalSet::Validation)
+            .collect();
+        reference(&v, method, EvalSet::Validation).map(|s| day_return(s) / s.days.max(1) as f64)
+    };
+    if let Some(file) = plot_curves(
+        out,
+        task,
+        &groups,
+        [val_ref(Method::Mpc), val_ref(Method::OracleBand)],
+    )? {
+        let _ = writeln!(md, "\n![learning curves]({file})");
+    }
+    Ok(())
+}
+
+/// `curves-<task>.svg`: each learning row's validation return per day against training
+/// days (mean over seeds), with the MPC's and the band-holding oracle's on the same days.
+fn plot_curves(
+    out: &Path,
+    task: Task,
+    groups: &BTreeMap<(Method, String), Vec<&FinishedRun>>,
+    refs: [Option<f64>; 2],
+) -> Result<Option<String>, ReportError> {
+    let mut series = Vec::new();
+    for (k, rs) in groups.values().enumerate() {
+        let mut pts: BTreeMap<u64, Vec<f64>> = BTreeMap::new();
+        for r in rs {
+            for p in r.curve.iter().filter(|p| p.days == "validation") {
+                pts.entry(p.days_trained).or_default().push(p.mean_return);
+            }
+        }
+        if pts.is_empty() {
+            continue;
+        }
+        series.push(Line {
+            name: label(&rs[0].summary),
             points: pts
                 .into_iter()
                 .map(|(d, v)| (d as f64, mean_std(&v).0))
                 .collect(),
             color: Some(k + 2),
-        })
-        .collect();
+        });
+    }
     let max_days = series
         .iter()
         .flat_map(|s| s.points.iter().map(|p| p.0))
         .fold(0.0f64, f64::max);
-    for (k, (name, value)) in [("oracle", oracle), ("MPC", mpc)].into_iter().enumerate() {
-        if let Some(v) = value.filter(|_| max_days > 0.0) {
-            let per_day = v / days.max(1) as f64;
+    if series.is_empty() || max_days <= 0.0 {
+        return Ok(None);
+    }
+    for (k, (name, value)) in [("MPC", refs[0]), ("band-holding oracle", refs[1])]
+        .into_iter()
+        .enumerate()
+    {
+        if let Some(v) = value {
             series.push(Line {
                 name: name.into(),
-                points: vec![(0.0, per_day), (max_days, per_day)],
+                points: vec![(0.0, v), (max_days, v)],
                 color: Some(k),
             });
         }
     }
-    if !series.is_empty() && max_days > 0.0 {
-        line_chart(
-            &out.join("curves.svg"),
-            &Chart {
-                title: "Mean test-day saving of the deterministic policy",
-                x_label: "training days",
-                y_label: "€ per test day",
-                series: &series,
-            },
-        )?;
-        let _ = writeln!(md, "\n![learning curves](curves.svg)");
-    }
-    runs::io::write_atomic(&out.join("report.md"), md.as_bytes())?;
-    Ok(md)
+    let file = format!("curves-{}.svg", task.name());
+    let title = format!(
+        "{}: validation return of the deterministic policy",
+        task.name()
+    );
+    line_chart(
+        &out.join(&file),
+        &Chart {
+            title: &title,
+            x_label: "training days",
+            y_label: "€ per validation day (saving + penalty)",
+            series: &series,
+        },
+    )?;
+    Ok(Some(file))
 }

@@ -379,18 +379,7 @@ pub fn run(cfg: &RunConfig, world: &World, ctx: &RunContext<'_>) -> Result<RunSu
         ));
     }
     let code = code_identity();
-    let mut required: Vec<&str> = REQUIRED.to_vec();
-    if cfg.raw().method.learns() {
-        required.push(STAGE_FILE);
-    }
-    let expect = Expect {
-        run_key: &resolved.run_key,
-        code: &code,
-        allow_other_code: ctx.allow_other_code,
-        required: &required,
-        legacy_checkpoint: "checkpoint.safetensors",
-    };
-    let partial = match store::inspect(&dir, &expect)? {
+    let partial = match inspect(cfg, &resolved, &dir, &code, ctx.allow_other_code)? {
         Found::Finished { .. } => return read_summary(&dir, &name),
         Found::Partial(p) => Some(p),
         Found::Foreign { reason } => {
@@ -484,6 +473,68 @@ pub fn run(cfg: &RunConfig, world: &World, ctx: &RunContext<'_>) -> Result<RunSu
     store::seal(&dir, &resolved.run_key, Some(&code), &files)?;
     store::remove_partial(&dir, &resolved.run_key)?;
     Ok(summary)
+}
+
+/// What the store finds of `cfg` in its folder `dir`.
+fn inspect(
+    cfg: &RunConfig,
+    resolved: &Resolved,
+    dir: &Path,
+    code: &CodeIdentity,
+    allow_other_code: bool,
+) -> Result<Found, RunError> {
+    let mut required: Vec<&str> = REQUIRED.to_vec();
+    if cfg.raw().method.learns() {
+        required.push(STAGE_FILE);
+    }
+    let expect = Expect {
+        run_key: &resolved.run_key,
+        code,
+        allow_other_code,
+        required: &required,
+        legacy_checkpoint: "checkpoint.safetensors",
+    };
+    Ok(store::inspect(dir, &expect)?)
+}
+
+/// Where a run stands in an output directory, as [`run`] would find it.
+#[derive(Debug, Clone)]
+pub enum Standing {
+    /// Finished, sealed and intact: reused as it is.
+    Finished(Box<RunSummary>),
+    /// A checkpoint of this run and code: resumed after this many environment steps.
+    Resumable(u64),
+    /// Another run's, another code's or unknown files: refused, left as they are.
+    Conflict(String),
+    /// Damaged or edited: moved to `.quarantine/` and redone.
+    Damaged(String),
+    /// Nothing yet.
+    ToRun,
+}
+
+/// Where `cfg` stands in `out` (nothing is changed).
+pub fn standing(
+    cfg: &RunConfig,
+    world: &World,
+    out: &Path,
+    allow_other_code: bool,
+) -> Result<Standing, RunError> {
+    let resolved = resolve(cfg, world);
+    let dir = out.join(cfg.name());
+    Ok(
+        match inspect(cfg, &resolved, &dir, &code_identity(), allow_other_code)? {
+            Found::Finished { .. } => {
+                Standing::Finished(Box::new(read_summary(&dir, &cfg.name())?))
+            }
+            Found::Partial(p) => Standing::Resumable(p.record.steps),
+            Found::Foreign { reason } => Standing::Conflict(reason),
+            Found::Unsealed | Found::LegacyCheckpoint(_) => {
+                Standing::Conflict("it holds files no ess run store wrote".into())
+            }
+            Found::Corrupt { reason } => Standing::Damaged(reason),
+            Found::Empty => Standing::ToRun,
+        },
+    )
 }
 
 /// The stored summary of a finished run.
