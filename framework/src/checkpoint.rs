@@ -122,8 +122,9 @@ impl Checkpoint {
             views.push((t.name.clone(), v));
         }
         let meta: HashMap<String, String> = self.metadata.clone().into_iter().collect();
-        safetensors::tensor::serialize(views, &Some(meta))
-            .map_err(|e| CheckpointError::Format(e.to_string()))
+        let bytes = safetensors::tensor::serialize(views, &Some(meta))
+            .map_err(|e| CheckpointError::Format(e.to_string()))?;
+        canonical_header(&bytes)
     }
 
     /// Decodes safetensors bytes (only `f32` tensors are accepted).
@@ -175,6 +176,65 @@ impl Checkpoint {
     }
 }
 
+/// The same safetensors bytes with the JSON header's keys in sorted order. `safetensors`
+/// writes the metadata from a `HashMap`, so two encodings of one checkpoint differed in
+/// the order of their metadata keys; sorted, the same content always gives the same bytes
+/// (a recomputed run's files match their manifest). The header is padded with spaces to a
+/// multiple of 8 bytes, as the format asks; the tensor data and its offsets are unchanged.
+fn canonical_header(bytes: &[u8]) -> Result<Vec<u8>, CheckpointError> {
+    let bad = |why: String| CheckpointError::Format(format!("safetensors header: {why}"));
+    let n = bytes
+        .get(..8)
+        .map(|b| u64::from_le_bytes(b.try_into().unwrap_or([0; 8])) as usize)
+        .ok_or_else(|| bad("shorter than its length".into()))?;
+    let header = bytes
+        .get(8..8 + n)
+        .ok_or_else(|| bad(format!("length {n} beyond the file")))?;
+    let mut top: BTreeMap<String, serde_json::Value> =
+        serde_json::from_slice(header).map_err(|e| bad(e.to_string()))?;
+    if let Some(meta) = top.get_mut("__metadata__") {
+        let sorted: BTreeMap<String, String> =
+            serde_json::from_value(meta.take()).map_err(|e| bad(e.to_string()))?;
+        *meta = serde_json::to_value(sorted).map_err(|e| bad(e.to_string()))?;
+    }
+    let mut text = serde_json::to_vec(&top).map_err(|e| bad(e.to_string()))?;
+    text.resize(text.len().div_ceil(8) * 8, b' ');
+    let mut out = Vec::with_capacity(8 + text.len() + bytes.len() - 8 - n);
+    out.extend_from_slice(&(text.len() as u64).to_le_bytes());
+    out.extend_from_slice(&text);
+    out.extend_from_slice(&bytes[8 + n..]);
+    Ok(out)
+}
+
+/// What [`write_atomic`] puts between a file's name and its writer's identity in the name
+/// of its temporary sibling: `.<name>.tmp<pid>-ThreadId(<n>)-<k>`.
+const TMP_MARK: &str = ".tmp";
+
+/// Whether `name` is the name of a temporary file [`write_atomic`] writes (and an
+/// interrupted write leaves behind): `.<name>.tmp<pid>-ThreadId(<n>)-<k>` exactly, so a
+/// user's `.notes.tmp` is never taken for one.
+pub fn is_write_atomic_temporary(name: &str) -> bool {
+    let digits = |s: &str| !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit());
+    let Some(rest) = name.strip_prefix('.') else {
+        return false;
+    };
+    let Some(at) = rest.rfind(TMP_MARK) else {
+        return false;
+    };
+    let (target, id) = (&rest[..at], &rest[at + TMP_MARK.len()..]);
+    let mut parts = id.splitn(3, '-');
+    let (Some(pid), Some(thread), Some(k)) = (parts.next(), parts.next(), parts.next()) else {
+        return false;
+    };
+    !target.is_empty()
+        && digits(pid)
+        && digits(k)
+        && thread
+            .strip_prefix("ThreadId(")
+            .and_then(|t| t.strip_suffix(')'))
+            .is_some_and(digits)
+}
+
 /// Writes `bytes` to `path` atomically: parent folders are created, the bytes go to a
 /// temporary sibling whose name is unique per process, thread and call, which is synced
 /// and renamed over `path`. A reader never sees a half-written file; concurrent writers
@@ -198,7 +258,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), CheckpointError> {
     }
     let unique = COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     let tmp = path.with_file_name(format!(
-        ".{file_name}.tmp{}-{:?}-{unique}",
+        ".{file_name}{TMP_MARK}{}-{:?}-{unique}",
         std::process::id(),
         std::thread::current().id()
     ));
@@ -215,4 +275,61 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), CheckpointError> {
             source: e,
         }
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_same_checkpoint_always_encodes_to_the_same_bytes() {
+        let mut c = Checkpoint::default();
+        for k in 0..40 {
+            c.metadata
+                .insert(format!("key{k}"), format!("\"value {k}\""));
+        }
+        c.push("b.w", vec![2, 3], (0..6).map(|x| x as f32).collect());
+        c.push("a.w", vec![1], vec![0.5]);
+        let first = c.to_bytes().unwrap();
+        // Each encoding builds a new HashMap (its own random order) for safetensors.
+        for _ in 0..20 {
+            assert_eq!(c.to_bytes().unwrap(), first);
+        }
+        let back = Checkpoint::from_bytes(&first).unwrap();
+        assert_eq!(back.metadata, c.metadata);
+        for t in &c.tensors {
+            assert!(back.tensors.contains(t), "{}", t.name);
+        }
+        assert_eq!(back.to_bytes().unwrap(), first);
+        let n = u64::from_le_bytes(first[..8].try_into().unwrap()) as usize;
+        assert_eq!(n % 8, 0, "header padded to 8 bytes");
+    }
+
+    #[test]
+    fn only_the_writers_own_temporaries_are_taken_for_them() {
+        let dir = std::env::temp_dir().join(format!("rdrl-tmp-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        // A write that fails after creating its temporary (the target is a folder) leaves
+        // nothing; the name it would use is recognised.
+        let target = dir.join("a.tmp.json");
+        write_atomic(&target, b"x").unwrap();
+        let name = format!(
+            ".a.tmp.json{TMP_MARK}{}-{:?}-7",
+            std::process::id(),
+            std::thread::current().id()
+        );
+        assert!(is_write_atomic_temporary(&name), "{name}");
+        for user in [
+            ".notes.tmp",
+            ".notes.tmp1",
+            ".x.tmp12-ThreadId(3)",
+            ".x.tmp12-Thread(3)-1",
+            ".tmp12-ThreadId(3)-1",
+            "x.tmp12-ThreadId(3)-1",
+            ".x.tmp1a-ThreadId(3)-1",
+        ] {
+            assert!(!is_write_atomic_temporary(user), "{user}");
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }

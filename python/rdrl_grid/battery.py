@@ -14,8 +14,10 @@ keeps every state of charge within its limits after the step (``info["bounds_lo_
 
 **Reward** ``r = saving_eur + voltage``: the saving (EUR) of the substation import against
 the same slot without batteries, ``price * 0.25 h * (P0_sub - P_sub)``, and RL-ADN's
-voltage penalty ``100 * sum_b min(0, 0.05 - |1 - V_b|)`` at the battery buses. The day
-ends after slot 95 as a terminal state (``terminated=True``).
+voltage penalty form ``2000 * sum_b min(0, 0.05 - |1 - V_b|)`` (EUR) at the battery buses
+(RL-ADN's weight of 100 in its normalised units is about 1,940 EUR; ``ess::env::PENALTY``).
+This is RL-ADN's task (``ess --task rl-adn``). The day ends after slot 95 as a terminal
+state (``terminated=True``).
 
 **Days**: ``days="train"`` (default; RL-ADN's split), ``"test"`` or ``"all"``, drawn by
 ``order="random"`` (seeded by ``reset``'s seed, with replacement) or ``"in_order"``.
@@ -23,8 +25,9 @@ ends after slot 95 as a terminal state (``terminated=True``).
 **Info** after a step: ``reward_saving_eur``, ``reward_voltage``, ``power_kw`` (executed),
 ``import_mw``, ``import0_mw`` (without batteries), ``price_eur_mwh``, ``vm_pu``, and of the
 new state ``day``, ``date``, ``slot``, ``energy_kwh``, the bounds, and ``base_mpc`` with
-``bases=["mpc"]``: the action of the MPC base (LinDistFlow over the rest of the day with
-the training-mean forecast, ``forecast="perfect"`` for perfect foresight).
+``bases=["mpc"]``: the action of the MPC base (LinDistFlow over the rest of the day inside a band narrowed by
+0.005 p.u., with the training-mean forecast; ``forecast="perfect"`` for perfect
+foresight).
 """
 
 from __future__ import annotations

@@ -7,6 +7,7 @@ use ess::data::SLOTS;
 use ess::env::{DayOrder, EssEnv};
 use ess::experiment::World;
 use ess::policy::{Forecast, Mpc};
+use ess::task::Task;
 use rdrl::{BaseInput, BasePolicy, Environment, EpisodeStatus};
 use serde::Deserialize;
 
@@ -75,6 +76,7 @@ pub fn factory(config_json: &str) -> Result<Factory, String> {
             &world.fleet,
             Arc::clone(&world.series),
             forecast,
+            Task::RlAdn,
         )
         .map_err(|e| message(&e))
     };
@@ -124,8 +126,14 @@ impl Battery {
         }
         if self.mpc.is_none() {
             let w = &self.world;
-            let mpc = Mpc::new(&w.net, &w.fleet, Arc::clone(&w.series), self.forecast)
-                .map_err(|e| message(&e))?;
+            let mpc = Mpc::new(
+                &w.net,
+                &w.fleet,
+                Arc::clone(&w.series),
+                self.forecast,
+                Task::RlAdn,
+            )
+            .map_err(|e| message(&e))?;
             self.mpc = Some(Box::new(mpc));
         }
         let mut out = vec![0.0f32; self.env.fleet().len()];

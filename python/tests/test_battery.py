@@ -73,7 +73,7 @@ def test_reward_is_the_saving_of_the_ac_import():
         assert info["reward_saving_eur"] == pytest.approx(saving, rel=1e-12, abs=1e-12)
         buses = [list(desc["bus_numbers"]).index(b) for b in desc["battery_buses"]]
         vb = info["vm_pu"][buses]
-        assert info["reward_voltage"] == pytest.approx(100 * np.minimum(0, 0.05 - np.abs(1 - vb)).sum(), abs=1e-12)
+        assert info["reward_voltage"] == pytest.approx(2000 * np.minimum(0, 0.05 - np.abs(1 - vb)).sum(), abs=1e-12)
         assert r == info["reward_saving_eur"] + info["reward_voltage"]
         assert info["slot"] == t + 1 and te == (t == 95) and not tr
         # Energy bookkeeping: within the state-of-charge limits, moved by the power.

@@ -296,15 +296,17 @@ fn policy_handles_from_a_learner() {
         .iter()
         .all(|x| (-2.0..=2.0).contains(x) && (x - a[0]).abs() > 0.0));
     // A residual stage on a controller.
+    let map = ResidualMap::new(space.clone(), 0.25).unwrap();
+    // The actor sees the base action 1.0 as its place in the box [−2, 2]: 0.5.
+    let mut x = vec![0.6, 0.8, -0.3];
+    map.view_base_into(&[1.0], &mut x);
+    assert_eq!(x[3], 0.5);
     let mut stage = sac
-        .policy(
-            FnBase::new(1, |_: &[f32], u: &mut [f32]| u[0] = 1.0),
-            ResidualMap::new(space.clone(), 0.25).unwrap(),
-        )
+        .policy(FnBase::new(1, |_: &[f32], u: &mut [f32]| u[0] = 1.0), map)
         .unwrap();
     stage.base_action(&input, &mut a).unwrap();
     let mut u = [0.0f32];
-    sac.actor().mode(&[0.6, 0.8, -0.3, 1.0], &mut u).unwrap();
+    sac.actor().mode(&x, &mut u).unwrap();
     assert!((a[0] - (1.0 + 0.5 * u[0])).abs() < 1e-6);
 }
 

@@ -285,10 +285,18 @@ fn same_seed_same_results_and_resume_after_interruption() {
         reason.contains("steps.csv") && reason.contains("SHA-256"),
         "{reason}"
     );
-    // A stray temporary file of an interrupted write is removed by the next lock holder.
-    std::fs::write(run_dir.join(".steps.csv.tmp123-x-1"), b"partial").unwrap();
+    // A stray temporary file of an interrupted write (the writer's own name) is removed
+    // by the next lock holder; a user's file that only looks like one is left alone.
+    let stray = ".steps.csv.tmp123-ThreadId(4)-1";
+    std::fs::write(run_dir.join(stray), b"partial").unwrap();
+    std::fs::write(run_dir.join(".steps.csv.tmp123-x-1"), b"mine").unwrap();
     assert_eq!(run(&cfg, &ctx).unwrap(), again);
-    assert!(!run_dir.join(".steps.csv.tmp123-x-1").exists());
+    assert!(!run_dir.join(stray).exists());
+    assert_eq!(
+        std::fs::read(run_dir.join(".steps.csv.tmp123-x-1")).unwrap(),
+        b"mine"
+    );
+    std::fs::remove_file(run_dir.join(".steps.csv.tmp123-x-1")).unwrap();
 
     // A different configuration under the same name is refused, not overwritten.
     let mut other = cfg.clone();

@@ -11,7 +11,7 @@
 //!   them; and each battery must end the day with the energy it started with, as an
 //!   operator's schedule does. The environment enforces the return in its step bounds:
 //!   after slot `t` the energy must stay within `p̄ Δt (95 − t)` of the start, so at the
-//!   last slot the only action left brings it back (to [`RETURN_SLACK_KW`]).
+//!   last slot the only action left brings it back (to 1 Wh, [`RETURN_SLACK_KW`]).
 //!
 //! Everything else — the feeder, the batteries, the AC power flow, the reward (€ saved
 //! at the substation plus [`PENALTY`](crate::env::PENALTY) per p.u. of band violation) and
@@ -26,8 +26,8 @@ use crate::policy::Forecast;
 pub const LOOKAHEAD_HOURS: usize = 24;
 
 /// Width (kW) the step bounds keep when the return to the start energy leaves a single
-/// action: a battery ends a [`Task::DayAhead`] day within `RETURN_SLACK_KW · Δt` =
-/// 0.25 Wh of its start (a box needs `lo < hi`).
+/// action (a box needs `lo < hi`): with it and the `f32` rounding of the actions, a
+/// battery ends a [`Task::DayAhead`] day within 1 Wh of its start (tested).
 pub const RETURN_SLACK_KW: f64 = 1e-3;
 
 /// Which task a run plays (see the module documentation).

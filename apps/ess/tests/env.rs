@@ -244,9 +244,9 @@ fn a_day_ahead_day_ends_at_its_start_energy_whatever_the_actions_and_sees_the_da
             obs = st.obs;
         }
         for (e, s) in env.state().energy_kwh.iter().zip(&start) {
-            let slack = ess::task::RETURN_SLACK_KW * DT_H;
+            // To 1 Wh: the last step's slack and the `f32` rounding of the actions.
             assert!(
-                (e - s).abs() <= slack + 1e-9,
+                (e - s).abs() <= 1e-3,
                 "day {day}: ended at {e} kWh, started {s}"
             );
         }

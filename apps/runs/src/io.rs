@@ -69,24 +69,39 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), IoError> {
 }
 
 /// The temporary files an interrupted [`write_atomic`] of a file in `dir` left behind:
-/// `.<name>.tmp<pid>-…` siblings (the writer's naming). Only a process holding the lock
-/// of whatever writes `dir` may remove them: no write of its own is then in flight.
+/// exactly the writer's names (`.<name>.tmp<pid>-ThreadId(<n>)-<k>`,
+/// [`rdrl::checkpoint::is_write_atomic_temporary`]), plain files, never a user's file that
+/// merely looks like one. Only a process holding the lock of whatever writes `dir` may
+/// remove them: no write of its own is then in flight.
 pub fn stale_temporaries(dir: &Path) -> Vec<PathBuf> {
     let Ok(entries) = std::fs::read_dir(dir) else {
         return Vec::new();
     };
     let mut found: Vec<PathBuf> = entries
         .filter_map(|e| e.ok())
+        .filter(|e| e.file_type().is_ok_and(|t| t.is_file()))
         .map(|e| e.path())
         .filter(|p| {
             p.file_name()
                 .and_then(|n| n.to_str())
-                .is_some_and(|n| n.starts_with('.') && n.contains(".tmp"))
-                && p.is_file()
+                .is_some_and(rdrl::checkpoint::is_write_atomic_temporary)
         })
         .collect();
     found.sort();
     found
+}
+
+/// Refuses a path that is a symbolic link: the run store writes, truncates and moves only
+/// what lies inside its output folder, and a link would lead it outside.
+pub fn refuse_symlink(path: &Path) -> Result<(), IoError> {
+    match std::fs::symlink_metadata(path) {
+        Ok(m) if m.file_type().is_symlink() => Err(IoError::other(
+            "refusing to follow",
+            path,
+            "it is a symbolic link (the run store writes only inside its output folder); remove it",
+        )),
+        _ => Ok(()),
+    }
 }
 
 /// Writes a value as pretty JSON, atomically.
@@ -133,8 +148,10 @@ impl FileLock {
     /// held and by which process.
     pub fn acquire_telling(path: &Path, notice: &dyn Fn(&str)) -> Result<FileLock, IoError> {
         if let Some(dir) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+            refuse_symlink(dir)?;
             std::fs::create_dir_all(dir).map_err(io_err("cannot create directory", dir))?;
         }
+        refuse_symlink(path)?;
         let mut file = std::fs::OpenOptions::new()
             .create(true)
             .truncate(false)

@@ -454,12 +454,14 @@ pub fn orphan_checkpoints(dir: &Path) -> Vec<PathBuf> {
         .filter_map(|e| e.ok())
         .filter_map(|e| {
             let name = e.file_name().to_str()?.to_string();
-            let ours = name.starts_with("checkpoint-")
-                && (name.ends_with(".safetensors") || name.ends_with(".rows"))
-                && name["checkpoint-".len()..]
-                    .split(['.', '-'])
-                    .next()
-                    .is_some_and(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()));
+            // Exactly the names `write_partial` gives: checkpoint-<steps>.safetensors|.rows.
+            let steps = name.strip_prefix("checkpoint-").and_then(|r| {
+                r.strip_suffix(".safetensors")
+                    .or_else(|| r.strip_suffix(".rows"))
+            });
+            let ours = steps
+                .is_some_and(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()))
+                && e.file_type().is_ok_and(|t| t.is_file());
             (ours && !named.contains(&name)).then(|| e.path())
         })
         .collect();
@@ -486,6 +488,7 @@ pub fn quarantine(out: &Path, dir: &Path, reason: &str) -> Result<PathBuf, IoErr
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| d.as_secs());
     let root = out.join(QUARANTINE_DIR);
+    crate::io::refuse_symlink(&root)?;
     std::fs::create_dir_all(&root).map_err(io_err("cannot create directory", &root))?;
     let mut to = root.join(format!("{name}-{stamp}-{}", std::process::id()));
     let mut n = 1;
@@ -517,6 +520,56 @@ mod tests {
             required: &["summary.json"],
             legacy_checkpoint: "checkpoint.safetensors",
         }
+    }
+
+    #[test]
+    fn the_sweep_finds_only_what_this_code_wrote_and_links_out_of_the_folder_are_refused() {
+        let dir = scratch("sweep");
+        let ours = [
+            format!(".days.csv.tmp{}-ThreadId(2)-5", std::process::id()),
+            "checkpoint-96.safetensors".to_string(),
+            "checkpoint-96.rows".to_string(),
+        ];
+        let users = [
+            ".notes.tmp",
+            "checkpoint-7-mine.safetensors",
+            "checkpoint-.rows",
+            "checkpoint-12.safetensors.bak",
+            "my-checkpoint-3.rows",
+        ];
+        for f in ours.iter().map(String::as_str).chain(users) {
+            std::fs::write(dir.join(f), b"x").unwrap();
+        }
+        let found: Vec<String> = crate::io::stale_temporaries(&dir)
+            .into_iter()
+            .chain(orphan_checkpoints(&dir))
+            .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
+            .collect();
+        let mut want: Vec<String> = ours.to_vec();
+        want.sort();
+        let mut got = found.clone();
+        got.sort();
+        assert_eq!(got, want);
+        // A lock file or a quarantine that is a symbolic link is refused, and the file it
+        // points to is not touched.
+        let outside = scratch("sweep-outside");
+        let target = outside.join("precious.txt");
+        std::fs::write(&target, b"keep me").unwrap();
+        let locks = dir.join(".locks");
+        std::fs::create_dir_all(&locks).unwrap();
+        std::os::unix::fs::symlink(&target, locks.join("run.lock")).unwrap();
+        let e = crate::FileLock::acquire(&locks.join("run.lock")).unwrap_err();
+        assert!(e.to_string().contains("symbolic link"), "{e}");
+        std::os::unix::fs::symlink(&outside, dir.join(QUARANTINE_DIR)).unwrap();
+        let run = dir.join("run");
+        std::fs::create_dir_all(&run).unwrap();
+        let e = quarantine(&dir, &run, "test").unwrap_err();
+        assert!(e.to_string().contains("symbolic link"), "{e}");
+        assert!(run.exists());
+        assert_eq!(std::fs::read(&target).unwrap(), b"keep me");
+        assert_eq!(std::fs::read_dir(&outside).unwrap().count(), 1);
+        let _ = std::fs::remove_dir_all(&dir);
+        let _ = std::fs::remove_dir_all(&outside);
     }
 
     #[test]

@@ -49,7 +49,7 @@ fn seconds(s: &str) -> Result<f64, String> {
     let v: f64 = s
         .parse()
         .map_err(|e| format!("`{s}` is not a number: {e}"))?;
-    if v.is_finite() && v >= 0.0 && v <= 1e7 {
+    if (0.0..=1e7).contains(&v) {
         Ok(v)
     } else {
         Err(format!("{s} is not a number of seconds in [0, 1e7]"))
