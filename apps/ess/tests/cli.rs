@@ -29,7 +29,8 @@ fn fails(args: &[&str]) -> (bool, String) {
 #[test]
 fn a_closed_pipe_ends_quietly_and_a_full_stdout_is_an_error() {
     let out = temp("pipe");
-    // `| head -n 1`: the reader takes one line and closes its end.
+    // `| head -n 0`: the reader closes its end before the command writes (the plan's
+    // first line comes after the data are loaded), so every write meets a closed pipe.
     let mut child = ess()
         .args(["reproduce", "--preset", "full", "--plan", "--out"])
         .arg(&out)
@@ -37,10 +38,7 @@ fn a_closed_pipe_ends_quietly_and_a_full_stdout_is_an_error() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let mut stdout = child.stdout.take().unwrap();
-    let mut first = [0u8; 8];
-    stdout.read_exact(&mut first).unwrap();
-    drop(stdout);
+    drop(child.stdout.take());
     let status = child.wait().unwrap();
     let mut err = String::new();
     child
