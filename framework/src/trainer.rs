@@ -308,9 +308,11 @@ where
     pub fn step(&mut self) -> Result<StepRecord, TrainError> {
         let step = self.step + 1;
         let (n, k) = (self.obs.len(), self.spec.len());
+        self.base_view.clear();
+        self.map.view_base_into(&self.a_base, &mut self.base_view);
         self.input.clear();
         self.input.extend_from_slice(&self.obs);
-        self.map.view_base_into(&self.a_base, &mut self.input);
+        self.input.extend_from_slice(&self.base_view);
         let bounds = self.env.action_bounds();
         let actor = self.learner.actor();
         actor
@@ -362,8 +364,6 @@ where
         } else {
             self.next_base.copy_from_slice(&self.a_base);
         }
-        self.base_view.clear();
-        self.map.view_base_into(&self.a_base, &mut self.base_view);
         self.next_view.clear();
         self.map
             .view_base_into(&self.next_base, &mut self.next_view);
