@@ -181,7 +181,7 @@ impl Checkpoint {
 /// the order of their metadata keys; sorted, the same content always gives the same bytes
 /// (a recomputed run's files match their manifest). The header is padded with spaces to a
 /// multiple of 8 bytes, as the format asks; the tensor data and its offsets are unchanged.
-fn canonical_header(bytes: &[u8]) -> Result<Vec<u8>, CheckpointError> {
+pub fn canonical_header(bytes: &[u8]) -> Result<Vec<u8>, CheckpointError> {
     let bad = |why: String| CheckpointError::Format(format!("safetensors header: {why}"));
     let n = bytes
         .get(..8)

@@ -15,7 +15,7 @@ its whole message, naming the file, line and field at fault.
 """
 
 from ._core import GridError
-from ._env import RustEnv, RustVectorEnv
+from ._env import MAX_NUM_ENVS, MAX_NUM_THREADS, RustEnv, RustVectorEnv
 from .grid import opf, powerflow
 from .volt_var import VoltVarEnv, VoltVarVectorEnv
 from .battery import BatteryDispatchEnv, BatteryDispatchVectorEnv
@@ -24,6 +24,8 @@ from .registration import register_envs
 
 __all__ = [
     "GridError",
+    "MAX_NUM_ENVS",
+    "MAX_NUM_THREADS",
     "RustEnv",
     "RustVectorEnv",
     "VoltVarEnv",

@@ -24,13 +24,36 @@ except ImportError:  # pragma: no cover - gymnasium 1.0
     AutoresetMode = None  # type: ignore[assignment,misc]
 
 
+#: Most environments one vector environment holds (each owns a power flow and its data).
+MAX_NUM_ENVS = 4096
+#: Most Rust threads one vector environment starts.
+MAX_NUM_THREADS = 256
+
+
+def _check_int(name: str, value: Any, lo: int, hi: int) -> int:
+    """``value`` as an ``int`` in ``lo..=hi``, or a ``GridError`` naming ``name`` and the
+    value (booleans, floats and other types are refused, not rounded)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise GridError(f"{name} must be an integer in {lo}..={hi}, got {value!r}")
+    value = int(value)
+    if not lo <= value <= hi:
+        raise GridError(f"{name} must be an integer in {lo}..={hi}, got {value}")
+    return value
+
+
 def _check_seed(seed: Any) -> int:
-    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)):
-        raise GridError(f"seed must be a non-negative integer, got {seed!r}")
-    seed = int(seed)
-    if not 0 <= seed < 2**64:
-        raise GridError(f"seed must be a non-negative integer below 2**64, got {seed}")
-    return seed
+    return _check_int("seed", seed, 0, 2**64 - 1)
+
+
+def _actions(value: Any, what: str) -> np.ndarray:
+    """``value`` as float32, refusing complex numbers (numpy would drop the imaginary part
+    with only a warning) and non-numeric arrays."""
+    a = np.asarray(value)
+    if np.iscomplexobj(a):
+        raise GridError(f"{what} of complex dtype {a.dtype}: expected real numbers")
+    if a.dtype.kind not in "biuf":
+        raise GridError(f"{what} of dtype {a.dtype}: expected real numbers")
+    return a.astype(np.float32, copy=False)
 
 
 def _spaces(spec: Dict[str, Any]) -> Tuple[spaces.Box, spaces.Box]:
@@ -75,7 +98,7 @@ class RustEnv(gym.Env):
         return self._core.reset(None if seed is None else _check_seed(seed))
 
     def step(self, action: Any) -> Tuple[np.ndarray, float, bool, bool, Dict[str, Any]]:
-        a = np.asarray(action, dtype=np.float32)
+        a = _actions(action, "action")
         if a.ndim != 1:
             raise GridError(
                 f"action of shape {a.shape}: expected a vector of shape {self.action_space.shape}"
@@ -142,19 +165,24 @@ class RustVectorEnv(gym.vector.VectorEnv):
     ):
         if render_mode is not None:
             raise GridError(f"render_mode {render_mode!r}: this environment does not render")
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-            raise GridError(f"num_envs must be a positive integer, got {num_envs!r}")
+        self.num_envs = _check_int("num_envs", num_envs, 1, MAX_NUM_ENVS)
         seed = _check_seed(seed)
+        if seed + self.num_envs - 1 >= 2**64:
+            raise GridError(
+                f"seed {seed} with num_envs {self.num_envs}: the last environment's seed "
+                f"seed + num_envs - 1 would pass 2**64 - 1"
+            )
         mode = _autoreset_name(autoreset_mode)
         if num_threads is None:
             import os
 
             num_threads = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-        self.num_envs = int(num_envs)
+        else:
+            num_threads = _check_int("num_threads", num_threads, 1, MAX_NUM_THREADS)
         self._core = _core.CoreVectorEnv(
             self.kind,
             json.dumps(config),
-            [_check_seed(seed + i) for i in range(self.num_envs)],
+            [seed + i for i in range(self.num_envs)],
             mode,
             int(num_threads),
         )
@@ -205,7 +233,7 @@ class RustVectorEnv(gym.vector.VectorEnv):
     def step(
         self, actions: Any
     ) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, Dict[str, Any]]:
-        a = np.asarray(actions, dtype=np.float32)
+        a = _actions(actions, "actions")
         obs, rewards, terminations, truncations, info, final = self._core.step(a)
         if final is not None:
             mask, final_obs, final_info = final

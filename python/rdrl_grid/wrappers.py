@@ -10,6 +10,7 @@ import numpy as np
 from gymnasium import spaces
 
 from ._core import GridError
+from ._env import _actions
 
 
 class ResidualWrapper(gym.Wrapper):
@@ -68,11 +69,11 @@ class ResidualWrapper(gym.Wrapper):
 
     def action(self, residual: Any) -> np.ndarray:
         """The executed action of ``residual`` in the current state."""
-        u = np.clip(np.asarray(residual, dtype=np.float32), -1.0, 1.0)
+        u = np.clip(_actions(residual, "residual"), -1.0, 1.0)
         return np.clip(self._base + self._delta * u, self._low, self._high).astype(np.float32)
 
     def step(self, residual: Any) -> Tuple[np.ndarray, float, bool, bool, Dict[str, Any]]:
-        u = np.clip(np.asarray(residual, dtype=np.float32), -1.0, 1.0)
+        u = np.clip(_actions(residual, "residual"), -1.0, 1.0)
         base = self._base
         a = self.action(u)
         obs, reward, terminated, truncated, info = self.env.step(a)

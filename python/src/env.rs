@@ -438,6 +438,11 @@ impl CoreVectorEnv {
     }
 }
 
+/// Most environments one vector environment holds (the Python side's `MAX_NUM_ENVS`).
+const MAX_NUM_ENVS: usize = 4096;
+/// Most threads one vector environment starts (the Python side's `MAX_NUM_THREADS`).
+const MAX_NUM_THREADS: usize = 256;
+
 #[pymethods]
 impl CoreVectorEnv {
     #[new]
@@ -448,8 +453,16 @@ impl CoreVectorEnv {
         autoreset: &str,
         threads: usize,
     ) -> PyResult<CoreVectorEnv> {
-        if seeds.is_empty() {
-            return Err(err("num_envs must be at least 1"));
+        if !(1..=MAX_NUM_ENVS).contains(&seeds.len()) {
+            return Err(err(format!(
+                "num_envs must be an integer in 1..={MAX_NUM_ENVS}, got {}",
+                seeds.len()
+            )));
+        }
+        if !(1..=MAX_NUM_THREADS).contains(&threads) {
+            return Err(err(format!(
+                "num_threads must be an integer in 1..={MAX_NUM_THREADS}, got {threads}"
+            )));
         }
         let mode = match autoreset {
             "next_step" => Autoreset::NextStep,
@@ -468,7 +481,7 @@ impl CoreVectorEnv {
             .collect::<Result<Vec<Slot>, String>>()
             .map_err(err)?;
         let spec = slots[0].env.spec();
-        let threads = threads.clamp(1, slots.len());
+        let threads = threads.min(slots.len());
         let pool = if threads > 1 {
             Some(
                 rayon::ThreadPoolBuilder::new()

@@ -136,3 +136,39 @@ def test_bad_arguments():
 def test_power_flow_failure_explains(tmp_path):
     with pytest.raises(GridError, match="no power flow at these loads; the scaled loads"):
         rdrl_grid.powerflow("case33bw", load_multiplier=[40.0] * 33)
+
+
+def test_vector_sizes_are_bounded():
+    # Each of these used to loop over every seed (2**64 environments) or start no thread.
+    for n in (2**64, 10**9, rdrl_grid.MAX_NUM_ENVS + 1):
+        with pytest.raises(GridError, match=rf"num_envs must be an integer in 1\.\.=4096, got {n}"):
+            rdrl_grid.VoltVarVectorEnv(n, days=1)
+    for n in (1.5, True, "2"):
+        with pytest.raises(GridError, match="num_envs must be an integer"):
+            rdrl_grid.VoltVarVectorEnv(n, days=1)
+    for t in (0, -1, 10**6, 2.0):
+        with pytest.raises(GridError, match=r"num_threads must be an integer in 1\.\.=256"):
+            rdrl_grid.VoltVarVectorEnv(2, days=1, num_threads=t)
+    with pytest.raises(GridError, match="num_threads"):
+        rdrl_grid.BatteryDispatchVectorEnv(2, num_threads=0)
+    with pytest.raises(GridError, match=r"seed \d+ with num_envs 2"):
+        rdrl_grid.VoltVarVectorEnv(2, days=1, seed=2**64 - 1)
+
+
+def test_complex_and_non_numeric_actions_are_refused():
+    env = rdrl_grid.VoltVarEnv(days=1)
+    env.reset(seed=0)
+    a = np.zeros(env.action_space.shape, np.complex64)
+    with pytest.raises(GridError, match="action of complex dtype complex64"):
+        env.step(a)
+    with pytest.raises(GridError, match="action of dtype <U1"):
+        env.step(np.array(["a"] * a.shape[0]))
+    venv = rdrl_grid.VoltVarVectorEnv(2, days=1)
+    venv.reset(seed=0)
+    with pytest.raises(GridError, match="actions of complex dtype complex128"):
+        venv.step(np.zeros((2, a.shape[0]), np.complex128))
+    wrapped = rdrl_grid.ResidualWrapper(rdrl_grid.VoltVarEnv(days=1), base="droop")
+    wrapped.reset(seed=0)
+    with pytest.raises(GridError, match="residual of complex dtype"):
+        wrapped.step(np.zeros(a.shape, np.complex64) + 0.5j)
+    env.step(np.zeros(a.shape, np.float32))  # still usable

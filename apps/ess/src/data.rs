@@ -248,6 +248,17 @@ impl Series {
             });
         }
         let (train, test) = split_by_month(&days);
+        if train.is_empty() || test.is_empty() {
+            return Err(err(
+                0,
+                format!(
+                    "{} whole days give {} training and {} test days: each month's first 75 % of days train (and make the MPC's forecast), the rest test; give at least two days of one month",
+                    days.len(),
+                    train.len(),
+                    test.len()
+                ),
+            ));
+        }
         Ok(Series {
             days,
             train,
@@ -370,5 +381,27 @@ mod tests {
         let shifted = text.replacen("2020-07-17 00:15:00", "2020-07-17 00:20:00", 1);
         let e = Series::parse(&net, ("ts.csv", &shifted), PV_COLUMNS).unwrap_err();
         assert!(e.to_string().contains("ts.csv:3: date_time"), "{e}");
+    }
+
+    /// Found by the fuzzer: a header-only series panicked in `training_mean`; a series of
+    /// one day gave an empty training set, so the MPC would have forecast zeros.
+    #[test]
+    fn a_series_without_training_or_test_days_is_refused() {
+        let net = feeder().unwrap();
+        let header = SERIES.1.lines().next().unwrap();
+        let one_day: String = SERIES
+            .1
+            .lines()
+            .take(1 + SLOTS)
+            .map(|l| format!("{l}\n"))
+            .collect();
+        for (text, days) in [(format!("{header}\n"), 0), (one_day, 1)] {
+            let e = Series::parse(&net, ("ts.csv", &text), PV_COLUMNS).unwrap_err();
+            assert!(
+                e.to_string()
+                    .starts_with(&format!("ts.csv:0: {days} whole days give 0 training")),
+                "{e}"
+            );
+        }
     }
 }

@@ -164,3 +164,11 @@ fn the_plan_says_what_the_store_would_do_with_each_folder() {
     assert!(state("day-ahead-mpc-e3").contains("to run"), "{plan}");
     let _ = std::fs::remove_dir_all(&out);
 }
+
+#[test]
+fn an_os_error_is_told_once_naming_the_path() {
+    let (ok, err) = fails(&["report", "--out", "/no/such/results"]);
+    assert!(!ok);
+    assert!(err.contains("`/no/such/results`"), "{err}");
+    assert_eq!(err.matches("No such file or directory").count(), 1, "{err}");
+}

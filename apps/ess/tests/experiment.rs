@@ -258,3 +258,51 @@ fn the_committed_mpc_and_oracle_days_are_recomputed_byte_for_byte() {
     }
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// The committed learning stages are what their manifests say, and what they do: each
+/// `stage.safetensors` hashes to its manifest's entry, rewriting it through today's
+/// checkpoint writer gives its bytes with the header in canonical (sorted) order (the
+/// committed ones were written before the header was sorted), and the loaded stage
+/// replays the first test days of the run's committed `days.csv` byte for byte.
+#[test]
+fn the_committed_learning_stages_match_their_manifests_and_replay_their_days() {
+    use rdrl::residual::Residual;
+    use rdrl::sac::GaussianActor;
+    let world = World::embedded().unwrap();
+    let out = temp("golden-stage");
+    let results = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../results/ess");
+    for (task, run_name) in [
+        (Task::RlAdn, "rl-adn-rdrl-l0.5-d1000-s0"),
+        (Task::DayAhead, "day-ahead-rdrl-l0.25-d1000-s0"),
+    ] {
+        let dir = results.join(run_name);
+        let stage = std::fs::read(dir.join("stage.safetensors")).unwrap();
+        let manifest: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(dir.join("manifest.json")).unwrap()).unwrap();
+        assert_eq!(
+            manifest["body"]["files"]["stage.safetensors"].as_str(),
+            Some(runs::hash::sha256_hex(&stage).as_str()),
+            "{run_name}"
+        );
+        let mpc = world.mpc(task).unwrap();
+        let mut policy: Residual<Mpc, GaussianActor> =
+            Residual::load(mpc, dir.join("stage.safetensors")).unwrap();
+        let again = out.join(format!("{run_name}.safetensors"));
+        policy.save(&again).unwrap();
+        assert_eq!(
+            std::fs::read(&again).unwrap(),
+            rdrl::checkpoint::canonical_header(&stage).unwrap(),
+            "{run_name}"
+        );
+        let days = world.series.test[..2].to_vec();
+        let mut env = world.env(task, days.clone(), DayOrder::InOrder).unwrap();
+        let rows = ess::evaluate::play_days(&mut env, &mut policy, &days).unwrap();
+        let csv = runs::io::csv_bytes(Path::new("days.csv"), &rows).unwrap();
+        assert_eq!(
+            String::from_utf8(csv).unwrap(),
+            committed_days(run_name, 2),
+            "{run_name}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}

@@ -9,17 +9,17 @@
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
-/// An I/O failure naming the path.
+/// An I/O failure naming the path. Its message carries the OS error, so it is not also
+/// given as the error's `source()` (an error chain would print it twice).
 #[derive(Debug, thiserror::Error)]
-#[error("{action} `{path}`: {source}")]
+#[error("{action} `{path}`: {cause}")]
 pub struct IoError {
     /// What was being done.
     pub action: &'static str,
     /// The path.
     pub path: PathBuf,
     /// The OS error.
-    #[source]
-    pub source: std::io::Error,
+    pub cause: std::io::Error,
 }
 
 impl IoError {
@@ -28,13 +28,13 @@ impl IoError {
         IoError {
             action,
             path: path.to_path_buf(),
-            source: std::io::Error::other(cause.to_string()),
+            cause: std::io::Error::other(cause.to_string()),
         }
     }
 
     /// Whether the path does not exist.
     pub fn is_not_found(&self) -> bool {
-        self.source.kind() == std::io::ErrorKind::NotFound
+        self.cause.kind() == std::io::ErrorKind::NotFound
     }
 }
 
@@ -43,10 +43,10 @@ pub fn io_err<'a>(
     action: &'static str,
     path: &'a Path,
 ) -> impl FnOnce(std::io::Error) -> IoError + 'a {
-    move |source| IoError {
+    move |cause| IoError {
         action,
         path: path.to_path_buf(),
-        source,
+        cause,
     }
 }
 
@@ -61,7 +61,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), IoError> {
     rdrl::checkpoint::write_atomic(path, bytes).map_err(|e| IoError {
         action: "cannot write",
         path: path.to_path_buf(),
-        source: match e {
+        cause: match e {
             rdrl::CheckpointError::Io { source, .. } => source,
             other => std::io::Error::other(other.to_string()),
         },

@@ -355,3 +355,71 @@ fn a_closed_pipe_ends_the_output_without_a_panic() {
     assert!(!stderr.contains("panicked"), "{stderr}");
     assert_eq!(out.status.code(), Some(0), "{stderr}");
 }
+
+/// The vague errors of the earlier corpus: each now names the flag or field and value.
+#[test]
+fn negative_numbers_empty_names_and_absurd_ratings_are_named() {
+    let out = std::env::temp_dir().join(format!("vvc-cli-neg-{}", std::process::id()));
+    let out = out.display().to_string();
+    // A negative number reaches the flag's parser (not "unexpected argument '-1'").
+    let e = refused(&["train", "--days", "-1", "--out", &out]);
+    assert!(e.contains("--days") && e.contains("'-1'"), "{e}");
+    assert!(!e.contains("unexpected argument"), "{e}");
+    let e = refused(&["reproduce", "--seeds", "0,-2", "--plan", "--out", &out]);
+    assert!(e.contains("--seeds") && e.contains("'-2'"), "{e}");
+    let e = refused(&["train", "--lambda", "-0.5", "--days", "1", "--out", &out]);
+    assert!(e.contains("-0.5") && e.contains("lambda"), "{e}");
+    // An empty entry in --cases names the problem, not "cannot read case ``".
+    let e = refused(&[
+        "reproduce",
+        "--cases",
+        "case33bw,,case69",
+        "--plan",
+        "--out",
+        &out,
+    ]);
+    assert!(
+        e.contains("--cases") && e.contains("empty case name"),
+        "{e}"
+    );
+    let e = refused(&["train", "--case", " ", "--out", &out]);
+    assert!(e.contains("--case") && e.contains("empty case name"), "{e}");
+    assert!(!std::path::Path::new(&out).exists(), "nothing ran");
+    // Absurd ratings and factors name the field and value instead of a solver status.
+    let huge = temp(
+        "devices.toml",
+        "[[devices]]\nkind = \"Svg\"\nbus_number = 33\nq_max_mvar = 1e300\np_max_mw = 0.0\n",
+    );
+    let e = refused(&["opf", "--devices", &huge]);
+    assert!(e.contains("q_max_mvar") && e.contains("1e300"), "{e}");
+    assert!(!e.contains("clarabel"), "{e}");
+    let e = refused(&["opf", "--model", "approximate", "--rx-scale", "1e300"]);
+    assert!(e.contains("rx_scale") && e.contains("1e300"), "{e}");
+    let e = refused(&["opf", "--model", "approximate", "--rx-scale", "0"]);
+    assert!(e.contains("rx_scale"), "{e}");
+    // A device without reactive range names the device, not "index 0".
+    let zero = temp(
+        "devices.toml",
+        "[[devices]]\nkind = \"Svg\"\nbus_number = 33\nq_max_mvar = 0\np_max_mw = 0.0\n\
+         [[devices]]\nkind = \"Svg\"\nbus_number = 18\nq_max_mvar = 1\np_max_mw = 0.0\n",
+    );
+    let e = refused(&[
+        "train",
+        "--method",
+        "drl",
+        "--days",
+        "1",
+        "--preset",
+        "quick",
+        "--devices",
+        &zero,
+        "--out",
+        &out,
+    ]);
+    assert!(
+        e.contains("device 0 (Svg at bus 33) has q_max_mvar = 0"),
+        "{e}"
+    );
+    assert!(!e.contains("index 0"), "{e}");
+    let _ = std::fs::remove_dir_all(&out);
+}

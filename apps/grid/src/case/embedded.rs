@@ -57,6 +57,9 @@ pub enum LoadCaseError {
         /// The I/O error.
         reason: std::io::Error,
     },
+    /// The name is empty or only white space (e.g. `--cases case33bw,,case69`).
+    #[error("empty case name `{0}`: give an embedded case (case33bw, case69, case118zh) or a MATPOWER .m file")]
+    EmptyName(String),
     /// The text is not a valid MATPOWER case.
     #[error(transparent)]
     Parse(#[from] super::ParseError),
@@ -66,6 +69,9 @@ pub enum LoadCaseError {
 pub fn load_case(name_or_path: &str) -> Result<Case, LoadCaseError> {
     if let Some(c) = embedded_case_source(name_or_path) {
         return Ok(parse_matpower(c.text, &format!("<embedded>/{}.m", c.name))?);
+    }
+    if name_or_path.trim().is_empty() {
+        return Err(LoadCaseError::EmptyName(name_or_path.to_string()));
     }
     let path = Path::new(name_or_path);
     let text = std::fs::read(path).map_err(|reason| LoadCaseError::Io {

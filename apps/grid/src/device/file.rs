@@ -74,20 +74,7 @@ pub fn parse_devices(text: &str, file: &str, is_toml: bool) -> Result<Vec<Device
         )));
     }
     for (k, d) in devices.iter().enumerate() {
-        for (field, value) in [("q_max_mvar", d.q_max_mvar), ("p_max_mw", d.p_max_mw)] {
-            if !(value.is_finite() && value >= 0.0) {
-                return Err(fail(format!(
-                    "device {k} (bus {}): {field} must be finite and non-negative, got {value}",
-                    d.bus_number
-                )));
-            }
-        }
-        if d.kind == DeviceKind::Svg && d.p_max_mw != 0.0 {
-            return Err(fail(format!(
-                "device {k} (bus {}): an SVG has no active power, p_max_mw must be 0, got {}",
-                d.bus_number, d.p_max_mw
-            )));
-        }
+        d.check(k).map_err(|e| fail(e.to_string()))?;
     }
     Ok(devices)
 }

@@ -126,11 +126,15 @@ pub enum DeviceError {
         /// The bus's role in the power flow.
         kind: BusKind,
     },
-    /// A device bound is negative or not finite.
-    #[error("device {device}: {field} must be finite and non-negative, got {value}")]
+    /// A device bound is negative, not finite, or beyond [`MAX_RATING`].
+    #[error("device {device} (bus {bus_number}): {field} must be in 0..={MAX_RATING:e} ({unit}), got {value:e}")]
     BadBound {
         /// Position of the device in the list.
         device: usize,
+        /// Its MATPOWER bus number.
+        bus_number: usize,
+        /// `MVAr` or `MW`.
+        unit: &'static str,
         /// `q_max_mvar` or `p_max_mw`.
         field: &'static str,
         /// The value given.
@@ -206,3 +210,37 @@ pub const MAX_LOAD_MULTIPLIER: f64 = 100.0;
 
 /// Most devices a devices file may list.
 pub const MAX_DEVICES: usize = 10_000;
+
+/// Largest device rating accepted, MVAr or MW (100 GW: beyond any distribution device,
+/// and below the point where the OPF's scaling or the f32 action box breaks down).
+pub const MAX_RATING: f64 = 1e5;
+
+impl Device {
+    /// The checks every device passes wherever it comes from (a file, Python, a
+    /// preset): bounds finite, non-negative and at most [`MAX_RATING`], and an SVG without
+    /// active power. `k` is its position in the list, for the message.
+    pub fn check(&self, k: usize) -> Result<(), DeviceError> {
+        for (field, unit, value) in [
+            ("q_max_mvar", "MVAr", self.q_max_mvar),
+            ("p_max_mw", "MW", self.p_max_mw),
+        ] {
+            if !(value.is_finite() && (0.0..=MAX_RATING).contains(&value)) {
+                return Err(DeviceError::BadBound {
+                    device: k,
+                    bus_number: self.bus_number,
+                    unit,
+                    field,
+                    value,
+                });
+            }
+        }
+        if self.kind == DeviceKind::Svg && self.p_max_mw != 0.0 {
+            return Err(DeviceError::SvgWithActivePower {
+                device: k,
+                bus_number: self.bus_number,
+                p_max_mw: self.p_max_mw,
+            });
+        }
+        Ok(())
+    }
+}

@@ -22,22 +22,7 @@ impl DeviceSet {
         let mut ib_er_of = Vec::with_capacity(devices.len());
         let mut n_ib_er = 0;
         for (k, d) in devices.iter().enumerate() {
-            for (field, value) in [("q_max_mvar", d.q_max_mvar), ("p_max_mw", d.p_max_mw)] {
-                if !(value.is_finite() && value >= 0.0) {
-                    return Err(DeviceError::BadBound {
-                        device: k,
-                        field,
-                        value,
-                    });
-                }
-            }
-            if d.kind == DeviceKind::Svg && d.p_max_mw != 0.0 {
-                return Err(DeviceError::SvgWithActivePower {
-                    device: k,
-                    bus_number: d.bus_number,
-                    p_max_mw: d.p_max_mw,
-                });
-            }
+            d.check(k)?;
             let i = net
                 .bus_index(d.bus_number)
                 .ok_or_else(|| DeviceError::UnknownBus {

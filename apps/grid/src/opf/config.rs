@@ -70,7 +70,7 @@ pub struct OpfConfig {
     /// Soft (default) or hard voltage band.
     pub band: BandMode,
     /// AMBO's factor on branch r and x; `None` takes the paper's value for the case
-    /// ([`paper_rx_scale`]).
+    /// ([`paper_rx_scale`]); in [`MIN_RX_SCALE`]`..=`[`MAX_RX_SCALE`].
     pub rx_scale: Option<f64>,
     /// The relaxation counts as exact when its fictitious loss
     /// `Σ r (l − (P² + Q²)/w)` is at most this, kW; above it the solution is repaired.
@@ -101,6 +101,12 @@ impl Default for OpfConfig {
         }
     }
 }
+
+/// Smallest AMBO impedance factor accepted (a model with 1 % of the feeder's impedance).
+pub const MIN_RX_SCALE: f64 = 0.01;
+/// Largest AMBO impedance factor accepted (100× the feeder's impedance; the paper's are
+/// below 2, and far beyond this the SOCP's scaling fails with a solver status).
+pub const MAX_RX_SCALE: f64 = 100.0;
 
 /// The paper's AMBO impedance factor: 1.5 for `case33bw` and `case69`, 1.3 for
 /// `case118zh`; `None` for other cases.
@@ -143,8 +149,10 @@ impl OpfConfig {
             ));
         }
         if let Some(f) = self.rx_scale {
-            if !(f.is_finite() && f > 0.0) {
-                return bad(format!("rx_scale must be a positive number, got {f}"));
+            if !(MIN_RX_SCALE..=MAX_RX_SCALE).contains(&f) {
+                return bad(format!(
+                    "rx_scale must be in {MIN_RX_SCALE}..={MAX_RX_SCALE} (the approximate model's r and x are the case's times it), got {f:e}"
+                ));
             }
         }
         if let Some(t) = self.solver.time_limit_s {

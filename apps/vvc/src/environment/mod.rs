@@ -161,6 +161,17 @@ impl VvcEnv {
         }
         let evaluator = AcEvaluator::new(net, devices, opf)
             .map_err(|source| EnvError::PowerFlow { step: 0, source })?;
+        if let Some((k, d)) = devices
+            .devices()
+            .iter()
+            .enumerate()
+            .find(|(_, d)| d.q_max_mvar <= 0.0)
+        {
+            return Err(EnvError::Config(format!(
+                "device {k} ({:?} at bus {}) has q_max_mvar = {}: its action range would be empty; give it a positive rating or leave it out",
+                d.kind, d.bus_number, d.q_max_mvar
+            )));
+        }
         let (lo, hi): (Vec<f32>, Vec<f32>) = devices
             .q_bounds_mvar()
             .iter()

@@ -17,19 +17,28 @@ struct Cli {
     command: Command,
 }
 
+/// Every subcommand lets a value start with `-` (`--days -1`), so that a negative number
+/// reaches the flag's own check and its message ("--days: invalid value '-1'") instead of
+/// clap's "unexpected argument '-1'".
 #[derive(Subcommand)]
 enum Command {
     /// AC power flow (Newton-Raphson) of a case at its nominal loads.
+    #[command(allow_negative_numbers = true)]
     Powerflow(powerflow::Args),
     /// Model-based OPF base policy (MBO or AMBO, DistFlow SOCP) for one scenario.
+    #[command(allow_negative_numbers = true)]
     Opf(opf::Args),
     /// Train (or evaluate) one method on one case; results in runs/<name>/.
+    #[command(allow_negative_numbers = true)]
     Train(train::Args),
     /// Run the grid of the paper's simulations (resumable, shardable) and write the report.
+    #[command(allow_negative_numbers = true)]
     Reproduce(reproduce::Args),
     /// Merge finished runs (e.g. shards) into report.md and figures.
+    #[command(allow_negative_numbers = true)]
     Report(reproduce::ReportArgs),
     /// Write the manifests of finished runs of a vvc before manifests (migration; recomputes nothing).
+    #[command(allow_negative_numbers = true)]
     Seal(reproduce::SealArgs),
 }
 

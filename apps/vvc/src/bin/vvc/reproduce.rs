@@ -18,7 +18,7 @@ use crate::train::RunFlags;
 #[derive(clap::Args)]
 pub struct Args {
     /// Cases (embedded names or .m files), comma-separated.
-    #[arg(long, value_delimiter = ',', default_value = "case33bw")]
+    #[arg(long, value_delimiter = ',', default_value = "case33bw", value_parser = crate::train::case_name)]
     cases: Vec<String>,
     /// Training days (default: the preset's).
     #[arg(long)]

@@ -13,7 +13,7 @@ use crate::progress::Progress;
 #[derive(clap::Args)]
 pub struct Args {
     /// An embedded case (case33bw, case69, case118zh) or a MATPOWER .m file.
-    #[arg(long)]
+    #[arg(long, value_parser = case_name)]
     case: Option<String>,
     /// mbo, ambo, droop, drl, rdrl, rdrl-e or brdrl [default: rdrl].
     #[arg(long)]
@@ -113,6 +113,16 @@ impl RunFlags {
             notice,
             allow_other_code: self.resume_other_code,
         }
+    }
+}
+
+/// The value parser of `--case` and `--cases`: refuses an empty name (`--cases a,,b`)
+/// before anything runs.
+pub fn case_name(s: &str) -> Result<String, String> {
+    if s.trim().is_empty() {
+        Err("empty case name: give an embedded case (case33bw, case69, case118zh) or a MATPOWER .m file".into())
+    } else {
+        Ok(s.to_string())
     }
 }
 
