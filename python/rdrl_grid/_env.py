@@ -8,6 +8,7 @@ the JSON configuration the Rust side reads (see ``volt_var.py``).
 from __future__ import annotations
 
 import json
+import math
 from typing import Any, ClassVar, Dict, List, Optional, Sequence, Tuple, Union
 
 import gymnasium as gym
@@ -43,6 +44,40 @@ def _check_int(name: str, value: Any, lo: int, hi: int) -> int:
 
 def _check_seed(seed: Any) -> int:
     return _check_int("seed", seed, 0, 2**64 - 1)
+
+
+def _non_finite(value: Any, path: str) -> Optional[Tuple[str, Any]]:
+    """The first non-finite number in ``value`` (nested dicts and lists) and its path."""
+    if isinstance(value, (float, np.floating)) and not math.isfinite(float(value)):
+        return path, value
+    if isinstance(value, dict):
+        items = ((f"{path}.{k}" if path else str(k), v) for k, v in value.items())
+    elif isinstance(value, (list, tuple, np.ndarray)):
+        items = ((f"{path}[{i}]", v) for i, v in enumerate(value))
+    else:
+        return None
+    for p, v in items:
+        found = _non_finite(v, p)
+        if found is not None:
+            return found
+    return None
+
+
+def _to_json(value: Any, what: str) -> str:
+    """``value`` as the JSON the Rust core reads; a NaN or infinity (which JSON cannot
+    carry) is a ``GridError`` naming its field, and NumPy scalars and arrays are
+    plain numbers and lists."""
+    found = _non_finite(value, "")
+    if found is not None:
+        path, v = found
+        raise GridError(f"{what}: {path} = {v}: must be a finite number")
+
+    def plain(o: Any) -> Any:
+        if isinstance(o, (np.generic, np.ndarray)):
+            return o.tolist()
+        raise GridError(f"{what}: a value of type {type(o).__name__} is not a number, text or list")
+
+    return json.dumps(value, allow_nan=False, default=plain)
 
 
 def _actions(value: Any, what: str) -> np.ndarray:
@@ -82,7 +117,7 @@ class RustEnv(gym.Env):
         if render_mode is not None:
             raise GridError(f"render_mode {render_mode!r}: this environment does not render")
         self.render_mode = None
-        self._core = _core.CoreEnv(self.kind, json.dumps(config), _check_seed(seed))
+        self._core = _core.CoreEnv(self.kind, _to_json(config, "configuration"), _check_seed(seed))
         spec = self._core.spec()
         self.observation_space, self.action_space = _spaces(spec)
         self.episode_steps: Optional[int] = spec["episode_steps"]
@@ -92,10 +127,11 @@ class RustEnv(gym.Env):
     def reset(
         self, *, seed: Optional[int] = None, options: Optional[Dict[str, Any]] = None
     ) -> Tuple[np.ndarray, Dict[str, Any]]:
+        seed = None if seed is None else _check_seed(seed)
         super().reset(seed=seed)
         if options:
             raise GridError(f"reset options {sorted(options)}: none are accepted")
-        return self._core.reset(None if seed is None else _check_seed(seed))
+        return self._core.reset(seed)
 
     def step(self, action: Any) -> Tuple[np.ndarray, float, bool, bool, Dict[str, Any]]:
         a = _actions(action, "action")
@@ -181,7 +217,7 @@ class RustVectorEnv(gym.vector.VectorEnv):
             num_threads = _check_int("num_threads", num_threads, 1, MAX_NUM_THREADS)
         self._core = _core.CoreVectorEnv(
             self.kind,
-            json.dumps(config),
+            _to_json(config, "configuration"),
             [seed + i for i in range(self.num_envs)],
             mode,
             int(num_threads),
@@ -206,7 +242,6 @@ class RustVectorEnv(gym.vector.VectorEnv):
         seed: Union[int, Sequence[Optional[int]], None] = None,
         options: Optional[Dict[str, Any]] = None,
     ) -> Tuple[np.ndarray, Dict[str, Any]]:
-        super().reset(seed=seed if isinstance(seed, (int, np.integer)) else None)
         n = self.num_envs
         if seed is None:
             seeds: List[Optional[int]] = [None] * n
@@ -216,6 +251,7 @@ class RustVectorEnv(gym.vector.VectorEnv):
             seeds = [None if s is None else _check_seed(s) for s in seed]
             if len(seeds) != n:
                 raise GridError(f"{len(seeds)} seeds for {n} environments")
+        super().reset(seed=seeds[0] if isinstance(seed, (int, np.integer)) else None)
         options = dict(options or {})
         mask = options.pop("reset_mask", None)
         if options:
@@ -254,4 +290,4 @@ class RustVectorEnv(gym.vector.VectorEnv):
 
     def state(self, index: int) -> Dict[str, Any]:
         """What environment ``index``'s current state is made of."""
-        return self._core.state(index)
+        return self._core.state(_check_int("index", index, 0, self.num_envs - 1))

@@ -4,11 +4,11 @@ values."""
 
 from __future__ import annotations
 
-import json
 import os
 from typing import Any, Dict, Optional, Sequence, Union
 
 from . import _core
+from ._env import _to_json
 
 PathLike = Union[str, "os.PathLike[str]"]
 
@@ -56,12 +56,12 @@ def opf(
     if isinstance(scenario, (str, os.PathLike)):
         scenario_path = os.fspath(scenario)
     elif scenario is not None:
-        scenario_json = json.dumps({k: [float(x) for x in v] for k, v in dict(scenario).items()})
+        scenario_json = _to_json({k: [float(x) for x in v] for k, v in dict(scenario).items()}, "scenario")
     devices_path = devices_json = None
     if isinstance(devices, (str, os.PathLike)):
         devices_path = os.fspath(devices)
     elif devices is not None:
-        devices_json = json.dumps(list(devices))
+        devices_json = _to_json(list(devices), "devices")
     return _core.opf(
         os.fspath(case), scenario_path, scenario_json, model, rx_scale, devices_path, devices_json
     )

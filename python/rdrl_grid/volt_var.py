@@ -37,12 +37,11 @@ microseconds.
 
 from __future__ import annotations
 
-import json
 import os
 from typing import Any, Dict, Iterable, Optional, Sequence, Union
 
 from ._core import GridError
-from ._env import RustEnv, RustVectorEnv
+from ._env import RustEnv, RustVectorEnv, _to_json
 
 PathLike = Union[str, "os.PathLike[str]"]
 
@@ -84,7 +83,7 @@ def _config(
         if isinstance(devices, (str, os.PathLike)):
             cfg["devices"] = os.fspath(devices)
         else:
-            cfg["devices_json"] = json.dumps(list(devices))
+            cfg["devices_json"] = _to_json(list(devices), "devices")
     if droop_curve is not None:
         unknown = set(droop_curve) - {"v_pu", "q_per_s"}
         if unknown:

@@ -172,3 +172,28 @@ def test_complex_and_non_numeric_actions_are_refused():
     with pytest.raises(GridError, match="residual of complex dtype"):
         wrapped.step(np.zeros(a.shape, np.complex64) + 0.5j)
     env.step(np.zeros(a.shape, np.float32))  # still usable
+
+
+def test_non_finite_numbers_and_bad_indices_are_named():
+    # JSON cannot carry NaN or infinity: the field is named instead of a parser position.
+    with pytest.raises(GridError, match=r"configuration: c_v = nan: must be a finite number"):
+        rdrl_grid.VoltVarEnv(days=1, c_v=float("nan"))
+    with pytest.raises(GridError, match=r"configuration: rx_scale = inf"):
+        rdrl_grid.VoltVarEnv(days=1, rx_scale=float("inf"))
+    with pytest.raises(GridError, match=r"scenario: load_multiplier\[0\] = inf"):
+        rdrl_grid.opf("case33bw", {"load_multiplier": [float("inf")] * 33, "der_p_mw": [0.0] * 3})
+    with pytest.raises(GridError, match=r"devices: \[0\]\.q_max_mvar = nan"):
+        rdrl_grid.VoltVarEnv(days=1, devices=[{"kind": "Svg", "bus_number": 33, "q_max_mvar": float("nan"), "p_max_mw": 0.0}])
+    # NumPy scalars are numbers.
+    assert rdrl_grid.VoltVarEnv(days=1, c_v=np.float32(50.0)).action_space.shape == (4,)
+    env = rdrl_grid.VoltVarEnv(days=1)
+    for bad in (-5, 1.0):
+        with pytest.raises(GridError, match="seed must be an integer"):
+            env.reset(seed=bad)
+    venv = rdrl_grid.VoltVarVectorEnv(2, days=1)
+    with pytest.raises(GridError, match="seed must be an integer"):
+        venv.reset(seed=-1)
+    venv.reset(seed=0)
+    for bad in (-1, 2):
+        with pytest.raises(GridError, match=rf"index must be an integer in 0\.\.=1, got {bad}"):
+            venv.state(bad)
