@@ -195,7 +195,7 @@ pub fn opf<'py>(
         (Some(path), None) => (
             path.to_string(),
             Some(
-                std::fs::read_to_string(path)
+                grid::input::read_text(std::path::Path::new(path))
                     .map_err(|e| err(format!("cannot read scenario file {path}: {e}")))?,
             ),
         ),

@@ -20,6 +20,7 @@
 pub mod case;
 pub mod device;
 pub mod dispatch;
+pub mod input;
 pub mod network;
 pub mod opf;
 pub mod pf;

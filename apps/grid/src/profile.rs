@@ -94,7 +94,7 @@ impl Profile {
 
     /// Reads a profile CSV file; see [`Profile::parse_csv`] for the format.
     pub fn from_path(path: &Path) -> Result<Profile, ProfileError> {
-        let text = std::fs::read_to_string(path).map_err(|e| ProfileError::Io {
+        let text = crate::input::read_text(path).map_err(|e| ProfileError::Io {
             path: path.display().to_string(),
             reason: e.to_string(),
         })?;

@@ -423,3 +423,35 @@ fn negative_numbers_empty_names_and_absurd_ratings_are_named() {
     assert!(!e.contains("index 0"), "{e}");
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// An endless input is cut off with an error, and a method flag the method does not read
+/// is refused, as the configuration files refuse it.
+#[test]
+fn endless_inputs_and_unused_method_flags_are_refused() {
+    if std::path::Path::new("/dev/zero").exists() {
+        let e = refused(&["powerflow", "--case", "/dev/zero"]);
+        assert!(
+            e.contains("/dev/zero") && e.contains("more than 268435456 bytes"),
+            "{e}"
+        );
+    }
+    let out = std::env::temp_dir().join(format!("vvc-cli-unused-{}", std::process::id()));
+    let out = out.display().to_string();
+    for (args, flag) in [
+        (&["--method", "mbo", "--lambda", "0.3"][..], "--lambda"),
+        (&["--method", "rdrl", "--lambda2", "0.3"][..], "--lambda2"),
+        (&["--method", "rdrl-e", "--lambda", "0.3"][..], "--lambda"),
+        (&["--method", "drl", "--base", "droop"][..], "--base"),
+    ] {
+        let mut a = vec!["train", "--days", "1", "--out", &out];
+        a.extend_from_slice(args);
+        let e = refused(&a);
+        assert!(
+            e.contains(&format!("{flag} does not apply")),
+            "{args:?}: {e}"
+        );
+    }
+    let e = refused(&["reproduce", "--jobs", "100000", "--plan", "--out", &out]);
+    assert!(e.contains("--jobs") && e.contains("100000"), "{e}");
+    assert!(!std::path::Path::new(&out).exists(), "nothing ran");
+}

@@ -424,7 +424,11 @@ fn out_of_range_runs_are_refused_naming_the_field() {
     let refused = |args: &[&str], needle: &str| {
         let o = vvc(args);
         let msg = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(1), "{args:?}: {msg}");
+        // 1: refused by a check; 2: refused by the flag's parser (a usage error).
+        assert!(
+            matches!(o.status.code(), Some(1) | Some(2)),
+            "{args:?}: {msg}"
+        );
         assert!(
             !msg.contains("panicked") && msg.contains(needle),
             "{args:?}: {msg}"

@@ -74,7 +74,7 @@ pub fn load_case(name_or_path: &str) -> Result<Case, LoadCaseError> {
         return Err(LoadCaseError::EmptyName(name_or_path.to_string()));
     }
     let path = Path::new(name_or_path);
-    let text = std::fs::read(path).map_err(|reason| LoadCaseError::Io {
+    let text = crate::input::read_bounded(path).map_err(|reason| LoadCaseError::Io {
         path: name_or_path.to_string(),
         reason,
     })?;

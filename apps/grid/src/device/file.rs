@@ -33,7 +33,7 @@ pub fn load_devices(path: &std::path::Path) -> Result<Vec<Device>, DeviceError> 
         file: file.clone(),
         message,
     };
-    let text = std::fs::read_to_string(path).map_err(|e| fail(format!("cannot read: {e}")))?;
+    let text = crate::input::read_text(path).map_err(|e| fail(format!("cannot read: {e}")))?;
     let is_toml = path
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("toml"));

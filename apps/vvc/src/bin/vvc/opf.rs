@@ -107,7 +107,7 @@ pub fn run(args: &Args) -> Result<()> {
         })?;
     let scenario = match &args.scenario {
         Some(path) => {
-            let text = std::fs::read_to_string(path)
+            let text = grid::input::read_text(path.as_ref())
                 .with_context(|| format!("cannot read scenario file {path}"))?;
             let sc: Scenario = serde_json::from_str(&text).with_context(|| {
                 format!("{path}: not a scenario JSON object {{\"load_multiplier\": [...], \"der_p_mw\": [...]}}")

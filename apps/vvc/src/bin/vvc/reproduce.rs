@@ -26,9 +26,9 @@ pub struct Args {
     /// Seeds, comma-separated.
     #[arg(long, value_delimiter = ',', default_value = "0")]
     seeds: Vec<u64>,
-    /// Parallel runs on this machine.
-    #[arg(long, default_value_t = 2)]
-    jobs: usize,
+    /// Parallel runs on this machine (1 to 64, as `ess`).
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u16).range(1..=64))]
+    jobs: u16,
     /// Settings preset: `quick` (minutes) or `paper` (the full 300-day grid with the λ sweep).
     #[arg(long, value_enum, default_value_t = Preset::Quick)]
     preset: Preset,
@@ -58,9 +58,7 @@ pub struct Args {
 
 /// Runs the command.
 pub fn run_cmd(args: &Args) -> Result<()> {
-    if args.jobs == 0 {
-        bail!("--jobs must be at least 1");
-    }
+    let jobs = usize::from(args.jobs);
     args.common.check()?;
     if let Some(days) = args.days {
         if days == 0 || days > vvc::experiment::config::MAX_DAYS {
@@ -121,14 +119,14 @@ pub fn run_cmd(args: &Args) -> Result<()> {
     eprintln!(
         "{runs} runs in {} units on {} jobs → {}",
         todo.len(),
-        args.jobs,
+        jobs,
         args.common.out.display()
     );
-    let bar = Progress::new(total, args.jobs, "reproduce");
+    let bar = Progress::new(total, jobs, "reproduce");
     let started = Instant::now();
     let (summaries, errors) = execute(
         &todo,
-        args.jobs,
+        jobs,
         &args.common.context(&|n| bar.inc(n), &|m| bar.notice(m)),
     );
     bar.finish();
@@ -262,7 +260,12 @@ fn print_plan(todo: &[Unit], args: &Args) -> Result<()> {
             steps.learning,
             steps.plain,
             hms(seconds),
-            hms(seconds_on_jobs(todo, &planned, &left, args.jobs)),
+            hms(seconds_on_jobs(
+                todo,
+                &planned,
+                &left,
+                usize::from(args.jobs)
+            )),
             args.jobs
         )?;
     }

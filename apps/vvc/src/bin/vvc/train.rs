@@ -131,13 +131,14 @@ pub fn run_cmd(args: &Args) -> Result<()> {
     let mut cfg: RunConfig = match &args.config {
         Some(path) => {
             refuse_with_config(args)?;
-            let text = std::fs::read_to_string(path)
+            let text = grid::input::read_text(path)
                 .with_context(|| format!("cannot read {}", path.display()))?;
             RunConfig::from_toml(&text)
                 .map_err(anyhow::Error::msg)
                 .with_context(|| format!("{}: invalid run configuration", path.display()))?
         }
         None => {
+            refuse_unused_method_flags(args)?;
             let method = Method::parse(
                 args.method.as_deref().unwrap_or("rdrl"),
                 args.lambda.unwrap_or(0.5),
@@ -181,6 +182,28 @@ pub fn run_cmd(args: &Args) -> Result<()> {
         summary.final_test_violation,
         args.common.out.join(&summary.name).display()
     )?;
+    Ok(())
+}
+
+/// A method flag the chosen method does not read is an error, not silently dropped (the
+/// rule of the configuration files): `--lambda` is RDRL's and BRDRL's (RDRL-E's λ is 1),
+/// `--lambda2` BRDRL's, `--base` the residual methods'.
+fn refuse_unused_method_flags(args: &Args) -> Result<()> {
+    let method = args.method.as_deref().unwrap_or("rdrl");
+    let takes = |flag: &str| match flag {
+        "--lambda" => matches!(method, "rdrl" | "brdrl"),
+        "--lambda2" => method == "brdrl",
+        _ => matches!(method, "rdrl" | "rdrl-e" | "brdrl"),
+    };
+    for (flag, given) in [
+        ("--lambda", args.lambda.is_some()),
+        ("--lambda2", args.lambda2.is_some()),
+        ("--base", args.base.is_some()),
+    ] {
+        if given && !takes(flag) {
+            bail!("{flag} does not apply to method `{method}`: drop it (refused, never ignored)");
+        }
+    }
     Ok(())
 }
 
