@@ -5,7 +5,8 @@
 //!
 //! * [`case`] — MATPOWER `.m` case files (strict parser, embedded feeders);
 //! * [`network`] — the validated per-unit network model and its radial tree;
-//! * [`pf`] — AC power flow by Newton-Raphson on a sparse faer LU;
+//! * [`pf`] — AC power flow by Newton-Raphson on a sparse faer LU, and by backward/forward
+//!   sweep on radial feeders (Newton the fallback);
 //! * [`device`] — controllable IB-ERs and SVGs, scenarios, the one injection convention;
 //! * [`opf`] — the single-period reactive-power OPF on the DistFlow SOCP relaxation
 //!   (clarabel), its AC evaluation and repair, and the model-based policies built on it;

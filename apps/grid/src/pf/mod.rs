@@ -1,17 +1,32 @@
-//! AC power flow by Newton-Raphson (polar form) on a sparse Jacobian factorised with faer.
+//! AC power flow by Newton-Raphson (polar form) on a sparse Jacobian factorised with faer,
+//! and by backward/forward sweep on radial feeders.
 //!
 //! [`PowerFlow::new`] builds the admittance matrix, the Jacobian pattern and its symbolic
 //! LU once per network; [`PowerFlow::solve`] then warm-starts from the last converged
 //! solution, and [`PowerFlow::solve_cold`] starts from the case's initial point. Every
 //! quantity is per unit on the case base (`base_mva`); angles in radians.
+//!
+//! # Solver choice
+//!
+//! [`PowerFlow::new`] is Newton, always. [`PowerFlow::with_solver`] takes a
+//! [`PfSolver`]: `Radial` and `Auto` use the sweep of [`radial`] when the network can take
+//! it (one slack, no PV bus, a tree of the in-service branches) and Newton otherwise, with
+//! the reason recorded in [`PowerFlow::solver_choice`]. Both stop on Newton's mismatch
+//! test. If the sweep does not converge at a solve, `Radial` returns its error and `Auto`
+//! solves that step by Newton from the same warm start (counted in
+//! [`PowerFlow::sweep_fallbacks`]); a step neither solves is an error. Newton keeps its
+//! workspace in every mode, so the fallback costs nothing to set up.
 
+mod choice;
 mod newton;
+pub mod radial;
 mod ybus;
 
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use crate::network::{BusKind, Network};
+pub use choice::{PfSolver, SolverChoice};
 pub use ybus::{Ybus, C64};
 
 /// Newton-Raphson settings.
@@ -149,7 +164,8 @@ pub struct PfSolution {
     pub p_loss_pu: f64,
     /// Total series reactive loss, p.u.
     pub q_loss_pu: f64,
-    /// Newton updates made.
+    /// Newton updates made, or sweeps made when the radial sweep solved it
+    /// ([`PowerFlow::last_solver`]).
     pub iterations: usize,
     /// `‖F‖∞` at the solution, p.u.
     pub mismatch_pu: f64,
@@ -185,10 +201,14 @@ fn extreme(v: &[f64], better: impl Fn(f64, f64) -> bool) -> (f64, usize) {
     best
 }
 
-/// A Newton-Raphson power flow bound to one network, keeping its symbolic factorisation
-/// and its last solution (the warm start).
+/// A power flow bound to one network, keeping its workspaces (Newton's symbolic
+/// factorisation, the sweep's tree) and its last solution (the warm start).
 pub struct PowerFlow {
     newton: newton::Newton,
+    radial: Option<radial::Radial>,
+    choice: SolverChoice,
+    last_solver: Option<PfSolver>,
+    sweep_fallbacks: usize,
     net: Network,
     vm: Vec<f64>,
     va: Vec<f64>,
@@ -196,12 +216,39 @@ pub struct PowerFlow {
 }
 
 impl PowerFlow {
-    /// Builds the workspace for `net`; the first solve starts from the case's initial point.
+    /// Builds the Newton workspace for `net`; the first solve starts from the case's
+    /// initial point.
     pub fn new(net: &Network) -> Result<PowerFlow, PfError> {
+        PowerFlow::with_solver(net, PfSolver::Newton)
+    }
+
+    /// Builds the workspace of `solver` for `net` (see the module documentation for the
+    /// choice and its fallback); [`Self::solver_choice`] says what it got.
+    pub fn with_solver(net: &Network, solver: PfSolver) -> Result<PowerFlow, PfError> {
         let newton = newton::Newton::new(net)?;
+        let (radial, fallback_reason) = match solver {
+            PfSolver::Newton => (None, None),
+            PfSolver::Radial | PfSolver::Auto => match radial::radial_tree_or_reason(net) {
+                Ok(tree) => (Some(radial::Radial::new(net, &tree)), None),
+                Err(reason) => (None, Some(reason)),
+            },
+        };
+        let used = if radial.is_some() {
+            PfSolver::Radial
+        } else {
+            PfSolver::Newton
+        };
         let n = net.n_bus();
         let mut pf = PowerFlow {
             newton,
+            radial,
+            choice: SolverChoice {
+                requested: solver,
+                used,
+                fallback_reason,
+            },
+            last_solver: None,
+            sweep_fallbacks: 0,
             net: net.clone(),
             vm: vec![1.0; n],
             va: vec![0.0; n],
@@ -209,6 +256,31 @@ impl PowerFlow {
         };
         pf.reset();
         Ok(pf)
+    }
+
+    /// The solver asked for, the one used and why they differ.
+    pub fn solver_choice(&self) -> &SolverChoice {
+        &self.choice
+    }
+
+    /// The solver this power flow uses: `Newton` or `Radial`.
+    pub fn solver_used(&self) -> PfSolver {
+        self.choice.used
+    }
+
+    /// Why a request for the sweep got Newton, if it did.
+    pub fn fallback_reason(&self) -> Option<&str> {
+        self.choice.fallback_reason.as_deref()
+    }
+
+    /// The solver that produced the last converged solution (`None` before the first).
+    pub fn last_solver(&self) -> Option<PfSolver> {
+        self.last_solver
+    }
+
+    /// Solves that `Auto` handed to Newton because the sweep did not converge.
+    pub fn sweep_fallbacks(&self) -> usize {
+        self.sweep_fallbacks
     }
 
     /// The network this power flow solves.
@@ -221,6 +293,9 @@ impl PowerFlow {
     pub fn reset(&mut self) {
         self.vm.copy_from_slice(&self.net.vm_setpoint_pu);
         self.va.fill(self.net.slack_va_rad);
+        if let Some(r) = self.radial.as_mut() {
+            r.invalidate();
+        }
     }
 
     /// The warm start of the next solve: `(vm, va)` of the last converged solution, p.u.
@@ -245,6 +320,9 @@ impl PowerFlow {
         }
         self.vm.copy_from_slice(vm);
         self.va.copy_from_slice(va);
+        if let Some(r) = self.radial.as_mut() {
+            r.invalidate();
+        }
         Ok(())
     }
 
@@ -258,10 +336,23 @@ impl PowerFlow {
         self.solve(inj, opts)
     }
 
-    /// Solves warm-started from the last converged solution. On failure the previous
-    /// solution stays the warm start.
+    /// Solves warm-started from the last converged solution, by the solver in use (see
+    /// the module documentation). On failure the previous solution stays the warm start.
     pub fn solve(&mut self, inj: &Injections, opts: &PfOptions) -> Result<PfSolution, PfError> {
         opts.validate()?;
+        self.load_injections(inj)?;
+        if self.radial.is_some() {
+            match self.solve_radial(opts) {
+                Ok(sol) => return Ok(sol),
+                Err(e) if self.choice.requested != PfSolver::Auto => return Err(e),
+                Err(_) => self.sweep_fallbacks += 1,
+            }
+        }
+        self.solve_newton(opts)
+    }
+
+    /// Checks the injections' lengths and values and stores them as `S^spec`.
+    fn load_injections(&mut self, inj: &Injections) -> Result<(), PfError> {
         let n = self.net.n_bus();
         if inj.p_pu.len() != n || inj.q_pu.len() != n {
             return Err(PfError::Input(format!(
@@ -279,7 +370,12 @@ impl PowerFlow {
         for (s, (&p, &q)) in self.s_spec.iter_mut().zip(inj.p_pu.iter().zip(&inj.q_pu)) {
             *s = C64::new(p, q);
         }
-        let (mut vm, mut va) = (self.vm.clone(), self.va.clone());
+        Ok(())
+    }
+
+    /// The warm start with the slack and PV magnitudes at their set points.
+    fn start_point(&self) -> (Vec<f64>, Vec<f64>) {
+        let (mut vm, va) = (self.vm.clone(), self.va.clone());
         for ((v, kind), set) in vm
             .iter_mut()
             .zip(&self.net.kinds)
@@ -289,6 +385,12 @@ impl PowerFlow {
                 *v = *set;
             }
         }
+        (vm, va)
+    }
+
+    /// One Newton solve from the warm start.
+    fn solve_newton(&mut self, opts: &PfOptions) -> Result<PfSolution, PfError> {
+        let (mut vm, mut va) = self.start_point();
         let done = self.newton.run(
             &mut vm,
             &mut va,
@@ -298,36 +400,51 @@ impl PowerFlow {
         )?;
         self.vm.copy_from_slice(&vm);
         self.va.copy_from_slice(&va);
-        Ok(self.solution(vm, va, done.iterations, done.mismatch_pu))
+        if let Some(r) = self.radial.as_mut() {
+            r.invalidate();
+        }
+        self.last_solver = Some(PfSolver::Newton);
+        let (v, current) = self.newton.voltages_and_currents();
+        Ok(self.solution(vm, va, v, current, done.iterations, done.mismatch_pu))
     }
 
-    /// Assembles the result at the converged point held by the Newton workspace.
+    /// One sweep solve from the warm start (the workspace must exist).
+    fn solve_radial(&mut self, opts: &PfOptions) -> Result<PfSolution, PfError> {
+        let (mut vm, mut va) = self.start_point();
+        let Some(radial) = self.radial.as_mut() else {
+            return Err(PfError::Setup("no radial workspace".into()));
+        };
+        let done = radial.run(
+            &self.newton.ybus,
+            &mut vm,
+            &mut va,
+            &self.s_spec,
+            opts.tolerance_pu,
+            opts.max_iterations * radial::SWEEPS_PER_ITERATION,
+        )?;
+        self.vm.copy_from_slice(&vm);
+        self.va.copy_from_slice(&va);
+        self.last_solver = Some(PfSolver::Radial);
+        let (v, current) = radial.voltages_and_currents();
+        let mut sol = bus_solution(self.net.branches.len(), vm, va, v, current);
+        (sol.iterations, sol.mismatch_pu) = (done.iterations, done.mismatch_pu);
+        radial.branch_flows(&mut sol);
+        Ok(sol)
+    }
+
+    /// Assembles the result at the converged point `v` (p.u., `vm·e^{j va}`) with bus
+    /// currents `current = Y v`.
     fn solution(
         &self,
         vm: Vec<f64>,
         va: Vec<f64>,
+        v: &[C64],
+        current: &[C64],
         iterations: usize,
         mismatch_pu: f64,
     ) -> PfSolution {
-        let (v, current) = self.newton.voltages_and_currents();
-        let s_inj: Vec<C64> = v.iter().zip(current).map(|(v, i)| v * i.conj()).collect();
-        let m = self.net.branches.len();
-        let mut sol = PfSolution {
-            vm_pu: vm,
-            va_rad: va,
-            p_inj_pu: s_inj.iter().map(|s| s.re).collect(),
-            q_inj_pu: s_inj.iter().map(|s| s.im).collect(),
-            p_from_pu: vec![0.0; m],
-            q_from_pu: vec![0.0; m],
-            p_to_pu: vec![0.0; m],
-            q_to_pu: vec![0.0; m],
-            p_loss_branch_pu: vec![0.0; m],
-            q_loss_branch_pu: vec![0.0; m],
-            p_loss_pu: 0.0,
-            q_loss_pu: 0.0,
-            iterations,
-            mismatch_pu,
-        };
+        let mut sol = bus_solution(self.net.branches.len(), vm, va, v, current);
+        (sol.iterations, sol.mismatch_pu) = (iterations, mismatch_pu);
         for (k, br) in self
             .net
             .branches
@@ -352,6 +469,35 @@ impl PowerFlow {
             sol.q_loss_pu += loss.im;
         }
         sol
+    }
+}
+
+/// A result with the bus part filled (`vm`, `va`, injections `V conj(I)` from the point
+/// `v` and its currents `current = Y v`), `m` branches of zero flow, no iterations.
+fn bus_solution(m: usize, vm: Vec<f64>, va: Vec<f64>, v: &[C64], current: &[C64]) -> PfSolution {
+    let (p_inj_pu, q_inj_pu) = v
+        .iter()
+        .zip(current)
+        .map(|(v, i)| {
+            let s = v * i.conj();
+            (s.re, s.im)
+        })
+        .unzip();
+    PfSolution {
+        vm_pu: vm,
+        va_rad: va,
+        p_inj_pu,
+        q_inj_pu,
+        p_from_pu: vec![0.0; m],
+        q_from_pu: vec![0.0; m],
+        p_to_pu: vec![0.0; m],
+        q_to_pu: vec![0.0; m],
+        p_loss_branch_pu: vec![0.0; m],
+        q_loss_branch_pu: vec![0.0; m],
+        p_loss_pu: 0.0,
+        q_loss_pu: 0.0,
+        iterations: 0,
+        mismatch_pu: 0.0,
     }
 }
 
