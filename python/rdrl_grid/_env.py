@@ -50,6 +50,8 @@ def _non_finite(value: Any, path: str) -> Optional[Tuple[str, Any]]:
     """The first non-finite number in ``value`` (nested dicts and lists) and its path."""
     if isinstance(value, (float, np.floating)) and not math.isfinite(float(value)):
         return path, value
+    if isinstance(value, np.ndarray) and value.ndim == 0:
+        return _non_finite(value.item(), path)
     if isinstance(value, dict):
         items = ((f"{path}.{k}" if path else str(k), v) for k, v in value.items())
     elif isinstance(value, (list, tuple, np.ndarray)):
@@ -212,7 +214,8 @@ class RustVectorEnv(gym.vector.VectorEnv):
         if num_threads is None:
             import os
 
-            num_threads = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+            cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+            num_threads = min(cores, MAX_NUM_THREADS)
         else:
             num_threads = _check_int("num_threads", num_threads, 1, MAX_NUM_THREADS)
         self._core = _core.CoreVectorEnv(
@@ -245,13 +248,14 @@ class RustVectorEnv(gym.vector.VectorEnv):
         n = self.num_envs
         if seed is None:
             seeds: List[Optional[int]] = [None] * n
-        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
-            seeds = [_check_seed(int(seed) + i) for i in range(n)]
+        elif isinstance(seed, (int, np.integer, bool, np.bool_, float, str, bytes)):
+            seeds = [_check_seed(seed)]  # raises for all but a non-negative integer
+            seeds = [_check_seed(seeds[0] + i) for i in range(n)]
         else:
             seeds = [None if s is None else _check_seed(s) for s in seed]
             if len(seeds) != n:
                 raise GridError(f"{len(seeds)} seeds for {n} environments")
-        super().reset(seed=seeds[0] if isinstance(seed, (int, np.integer)) else None)
+        super().reset(seed=seeds[0] if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool) else None)
         options = dict(options or {})
         mask = options.pop("reset_mask", None)
         if options:

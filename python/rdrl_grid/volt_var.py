@@ -41,7 +41,7 @@ import os
 from typing import Any, Dict, Iterable, Optional, Sequence, Union
 
 from ._core import GridError
-from ._env import RustEnv, RustVectorEnv, _to_json
+from ._env import RustEnv, RustVectorEnv, _check_int, _to_json
 
 PathLike = Union[str, "os.PathLike[str]"]
 
@@ -59,9 +59,10 @@ def _config(
     bases: Iterable[str],
     droop_curve: Optional[Dict[str, Sequence[float]]],
 ) -> Dict[str, Any]:
-    for name, value in (("days", days), ("first_day", first_day)):
-        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-            raise GridError(f"{name} must be a non-negative integer, got {value!r}")
+    # The type here (NumPy integers are integers); the range in the Rust core, the one
+    # check the CLI's configuration files pass too.
+    days = _check_int("days", days, 0, 2**64 - 1)
+    first_day = _check_int("first_day", first_day, 0, 2**64 - 1)
     if isinstance(bases, str):
         bases = [bases]
     cfg: Dict[str, Any] = {

@@ -197,3 +197,16 @@ def test_non_finite_numbers_and_bad_indices_are_named():
     for bad in (-1, 2):
         with pytest.raises(GridError, match=rf"index must be an integer in 0\.\.=1, got {bad}"):
             venv.state(bad)
+
+
+def test_numpy_numbers_are_numbers_and_odd_seeds_are_refused():
+    env = rdrl_grid.VoltVarEnv(days=np.int64(1), c_v=np.array(50.0))
+    assert env.episode_steps == 96
+    with pytest.raises(GridError, match=r"configuration: c_v = nan"):
+        rdrl_grid.VoltVarEnv(days=1, c_v=np.array(np.nan))
+    with pytest.raises(GridError, match="days must be an integer"):
+        rdrl_grid.VoltVarEnv(days=1.0)
+    venv = rdrl_grid.VoltVarVectorEnv(2, days=1)
+    for bad in (True, np.bool_(True), "12", 1.0):
+        with pytest.raises(GridError, match="seed must be an integer"):
+            venv.reset(seed=bad)

@@ -9,7 +9,9 @@
 //! the result to the reader and whatever the program does next with what it read
 //! (network, power flow, device set, validation). A try passes when it returns, `Ok` or
 //! `Err`; a panic fails the test and writes the input to
-//! `target/fuzz-failures/<target>-<try>` — copy it into the corpus as a regression.
+//! `target/fuzz-failures/<target>-<try>-<corpus file>` — copy it into the corpus as a
+//! regression. A hang is not caught here: the test harness's (or CI's `timeout`) limit
+//! ends it, and `FUZZ_ITERS`/`FUZZ_SEED` replay the draws up to it.
 //!
 //! The tries per target are `FUZZ_ITERS` (default 300, a few seconds in all; `.ci/run`
 //! runs 3,000); every draw comes from `StdRng::seed_from_u64(FUZZ_SEED or 0)` and the
@@ -196,20 +198,25 @@ fn mutate_once(rng: &mut StdRng, s: &mut Vec<u8>, other: &[u8]) {
 
 /// The seed of `target`'s draws: `FUZZ_SEED` (default 0) mixed with the target's name.
 fn seed(target: &str) -> u64 {
-    let base: u64 = std::env::var("FUZZ_SEED")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(0);
+    let base = env_number("FUZZ_SEED", 0);
     target.bytes().fold(base ^ 0x9e37_79b9_7f4a_7c15, |h, b| {
         (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
     })
 }
 
 fn iterations() -> usize {
-    std::env::var("FUZZ_ITERS")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(300)
+    env_number("FUZZ_ITERS", 300) as usize
+}
+
+/// The number in environment variable `name`, `default` when it is unset; a value that
+/// is not a number fails the test instead of silently fuzzing with the default.
+fn env_number(name: &str, default: u64) -> u64 {
+    match std::env::var(name) {
+        Err(_) => default,
+        Ok(s) => s
+            .parse()
+            .unwrap_or_else(|_| panic!("{name} = `{s}` is not a non-negative integer")),
+    }
 }
 
 /// Replays the corpus of `t` and then `FUZZ_ITERS` mutated inputs; panics (failing the

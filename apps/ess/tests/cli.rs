@@ -172,3 +172,38 @@ fn an_os_error_is_told_once_naming_the_path() {
     assert!(err.contains("`/no/such/results`"), "{err}");
     assert_eq!(err.matches("No such file or directory").count(), 1, "{err}");
 }
+
+/// Settings that would be clamped or could never be satisfied are refused before any
+/// folder is made: an evaluation limit beyond the set, a BRDRL run whose first stage is
+/// not a valid RDRL run, and a first stage as long as the second named twice.
+#[test]
+fn clamped_or_unsatisfiable_settings_are_refused_before_anything_runs() {
+    let out = temp("unsat");
+    let o = out.to_str().unwrap();
+    for (args, want) in [
+        (
+            vec!["train", "--method", "mpc", "--eval-limit", "1000", "--out", o],
+            "eval_limit = 1000: the test set has 45 days",
+        ),
+        (
+            vec![
+                "train", "--method", "brdrl", "--lambda", "0.1", "--first-lambda", "0.3",
+                "--days", "100", "--first-days", "5", "--out", o,
+            ],
+            "its first stage (RDRL): learning.learning_starts_days = 10 must be below learning.days = 5",
+        ),
+        (
+            vec![
+                "train", "--method", "brdrl", "--lambda", "0.1", "--first-lambda", "0.3",
+                "--days", "100", "--first-days", "100", "--out", o,
+            ],
+            "first_days = 100 is the second stage's own length",
+        ),
+    ] {
+        let (ok, err) = fails(&args);
+        assert!(!ok, "{args:?}");
+        assert!(err.contains(want), "{args:?}: {err}");
+    }
+    assert!(!out.join("rl-adn-mpc-e1000").exists(), "no folder was made");
+    let _ = std::fs::remove_dir_all(&out);
+}

@@ -159,10 +159,12 @@ fn an_interrupted_learning_run_resumes_to_the_same_bytes() {
         .map(|l| l.split(',').nth(1).unwrap())
         .collect();
     assert_eq!(sets, ["validation", "test"]);
-    // The stage's tensors and metadata (safetensors writes its header's metadata in hash
-    // order, so the file's bytes may differ where its content does not).
-    let stage = |d: &Path| rdrl::Checkpoint::from_bytes(&bytes(d, "stage.safetensors")).unwrap();
-    assert_eq!(stage(&a), stage(&b));
+    // The stage's bytes (its header is written in sorted order, so the same content is
+    // the same file and a recomputed run matches its manifest).
+    assert_eq!(
+        bytes(&a, "stage.safetensors"),
+        bytes(&b, "stage.safetensors")
+    );
     assert!(
         !b.join("checkpoint.json").exists(),
         "the checkpoint is removed once finished"

@@ -290,7 +290,9 @@ impl ScenarioConfig {
         }
     }
 
-    /// Checks `0 ≤ noise < 1` and a finite, non-negative `gen_scale_mw`.
+    /// Checks `0 ≤ noise < 1` and `0 ≤ gen_scale_mw ≤` [`crate::device::MAX_RATING`]
+    /// (the IB-ERs' output is the profile's level times it; the same bound as a device's
+    /// rating).
     fn validate(&self) -> Result<(), String> {
         if !(0.0..1.0).contains(&self.noise) {
             return Err(format!(
@@ -298,9 +300,10 @@ impl ScenarioConfig {
                 self.noise
             ));
         }
-        if !(self.gen_scale_mw.is_finite() && self.gen_scale_mw >= 0.0) {
+        let max = crate::device::MAX_RATING;
+        if !(0.0..=max).contains(&self.gen_scale_mw) {
             return Err(format!(
-                "gen_scale_mw must be finite and >= 0, got {}",
+                "gen_scale_mw must be in 0..={max:e} MW, got {:e}",
                 self.gen_scale_mw
             ));
         }

@@ -441,12 +441,19 @@ pub fn remove_partial(dir: &Path, run_key: &str) -> Result<(), IoError> {
     Ok(())
 }
 
-/// The store's checkpoint files in `dir` that its record does not name (left by an
-/// interruption between writing them and the record): the lock holder removes them.
-pub fn orphan_checkpoints(dir: &Path) -> Vec<PathBuf> {
-    let named: Vec<String> = read_sealed::<PartialRecord>(&dir.join(PARTIAL_FILE))
-        .map(|r| vec![r.state.0, r.rows.0])
-        .unwrap_or_default();
+/// The store's checkpoint files in `dir` that the record of run `run_key` does not name
+/// (left by an interruption between writing a new pair and the record naming it): the
+/// lock holder removes them. Only with a sealed record of this run key: a folder whose
+/// record is missing, damaged or another run's is left whole (quarantined or refused by
+/// [`inspect`], never swept first).
+pub fn orphan_checkpoints(dir: &Path, run_key: &str) -> Vec<PathBuf> {
+    let Ok(record) = read_sealed::<PartialRecord>(&dir.join(PARTIAL_FILE)) else {
+        return Vec::new();
+    };
+    if record.run_key != run_key {
+        return Vec::new();
+    }
+    let named = [record.state.0, record.rows.0];
     let Ok(entries) = std::fs::read_dir(dir) else {
         return Vec::new();
     };
@@ -540,9 +547,14 @@ mod tests {
         for f in ours.iter().map(String::as_str).chain(users) {
             std::fs::write(dir.join(f), b"x").unwrap();
         }
+        let code = CodeIdentity::current("t", "1");
+        // Without a record of this run nothing is the store's to sweep but temporaries.
+        assert!(orphan_checkpoints(&dir, "k").is_empty());
+        write_partial(&dir, "k", &code, 192, b"state", b"rows").unwrap();
+        assert!(orphan_checkpoints(&dir, "another key").is_empty());
         let found: Vec<String> = crate::io::stale_temporaries(&dir)
             .into_iter()
-            .chain(orphan_checkpoints(&dir))
+            .chain(orphan_checkpoints(&dir, "k"))
             .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
             .collect();
         let mut want: Vec<String> = ours.to_vec();
@@ -620,9 +632,10 @@ mod tests {
         // An orphan of an interrupted checkpoint write is found; the named ones are not.
         std::fs::write(dir.join("checkpoint-288.safetensors"), b"half").unwrap();
         assert_eq!(
-            orphan_checkpoints(&dir),
+            orphan_checkpoints(&dir, "k"),
             [dir.join("checkpoint-288.safetensors")]
         );
+        assert!(orphan_checkpoints(&dir, "other").is_empty());
         std::fs::remove_file(dir.join("checkpoint-288.safetensors")).unwrap();
         // One flipped byte in the state: corrupt.
         std::fs::write(dir.join("checkpoint-192.safetensors"), b"statE2").unwrap();

@@ -451,6 +451,19 @@ fn endless_inputs_and_unused_method_flags_are_refused() {
             "{args:?}: {e}"
         );
     }
+    for (args, want) in [
+        (&["--threads", "3"][..], "--threads must be 1 or 2"),
+        (&["--method", "mbo", "--threads", "2"][..], "learns nothing"),
+        (
+            &["--checkpoint-every", "1e308"][..],
+            "--checkpoint-every must be",
+        ),
+    ] {
+        let mut a = vec!["train", "--days", "1", "--out", &out];
+        a.extend_from_slice(args);
+        let e = refused(&a);
+        assert!(e.contains(want), "{args:?}: {e}");
+    }
     let e = refused(&["reproduce", "--jobs", "100000", "--plan", "--out", &out]);
     assert!(e.contains("--jobs") && e.contains("100000"), "{e}");
     assert!(!std::path::Path::new(&out).exists(), "nothing ran");

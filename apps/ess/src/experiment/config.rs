@@ -221,7 +221,20 @@ impl RunConfig {
         if raw.eval_limit == Some(0) {
             return Err("eval_limit = 0 evaluates nothing".into());
         }
-        Ok(RunConfig(raw))
+        let days = raw.learning.as_ref().map(|l| l.days);
+        if raw.first_days.is_some() && raw.first_days == days {
+            return Err(format!(
+                "first_days = {} is the second stage's own length: leave it out",
+                raw.first_days.unwrap_or_default()
+            ));
+        }
+        let cfg = RunConfig(raw);
+        // A BRDRL run needs its first stage: a configuration that stage could not have
+        // is refused here, not found missing later.
+        if let Some(first) = cfg.first_stage() {
+            RunConfig::new(first.0).map_err(|e| format!("its first stage (RDRL): {e}"))?;
+        }
+        Ok(cfg)
     }
 
     /// The fields.

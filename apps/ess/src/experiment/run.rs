@@ -118,14 +118,22 @@ impl World {
         })
     }
 
-    /// The days a run is evaluated on.
-    pub fn eval_days(&self, cfg: &RunConfig) -> Vec<usize> {
-        let all: Vec<usize> = match cfg.raw().eval {
-            EvalSet::Test => self.series.test.clone(),
-            EvalSet::Validation => self.validation_days(),
+    /// The days a run is evaluated on; an `eval_limit` beyond the set's size is an error
+    /// (it would be the whole set under another run name).
+    pub fn eval_days(&self, cfg: &RunConfig) -> Result<Vec<usize>, String> {
+        let (set, all): (&str, Vec<usize>) = match cfg.raw().eval {
+            EvalSet::Test => ("test", self.series.test.clone()),
+            EvalSet::Validation => ("validation", self.validation_days()),
         };
-        let k = cfg.raw().eval_limit.unwrap_or(all.len()).min(all.len());
-        all[..k].to_vec()
+        match cfg.raw().eval_limit {
+            Some(k) if k > all.len() => Err(format!(
+                "eval_limit = {k}: the {set} set has {} days; give at most {} or leave it out",
+                all.len(),
+                all.len()
+            )),
+            Some(k) => Ok(all[..k].to_vec()),
+            None => Ok(all),
+        }
     }
 
     /// The validation days: every tenth training day (13 days).
@@ -365,12 +373,16 @@ pub fn code_identity() -> CodeIdentity {
 pub fn run(cfg: &RunConfig, world: &World, ctx: &RunContext<'_>) -> Result<RunSummary, RunError> {
     let resolved = resolve(cfg, world);
     let name = cfg.name();
+    let days = world.eval_days(cfg).map_err(|message| RunError::Failed {
+        run: name.clone(),
+        message,
+    })?;
     let dir = ctx.out_dir.join(&name);
     let lock = ctx.out_dir.join(".locks").join(format!("{name}.lock"));
     let _lock = FileLock::acquire_telling(&lock, &|m| (ctx.notice)(&format!("{name}: {m}")))?;
     for stale in stale_temporaries(&dir)
         .into_iter()
-        .chain(store::orphan_checkpoints(&dir))
+        .chain(store::orphan_checkpoints(&dir, &resolved.run_key))
     {
         store::remove_if_present(&stale)?;
         (ctx.notice)(&format!(
@@ -408,7 +420,6 @@ pub fn run(cfg: &RunConfig, world: &World, ctx: &RunContext<'_>) -> Result<RunSu
         run: name.clone(),
         message,
     };
-    let days = world.eval_days(cfg);
     let task = cfg.raw().task;
     let mut env = world
         .env(task, days.clone(), DayOrder::InOrder)

@@ -102,11 +102,27 @@ impl Default for OpfConfig {
     }
 }
 
+/// Largest violation weight accepted, MW per p.u. (the paper's is 50; far beyond this the
+/// SOCP's objective is all penalty and its scaling fails).
+pub const MAX_C_V: f64 = 1e6;
+
 /// Smallest AMBO impedance factor accepted (a model with 1 % of the feeder's impedance).
 pub const MIN_RX_SCALE: f64 = 0.01;
 /// Largest AMBO impedance factor accepted (100× the feeder's impedance; the paper's are
 /// below 2, and far beyond this the SOCP's scaling fails with a solver status).
 pub const MAX_RX_SCALE: f64 = 100.0;
+
+/// The one check of an AMBO impedance factor (configuration or library caller):
+/// [`MIN_RX_SCALE`]` ≤ f ≤ `[`MAX_RX_SCALE`].
+pub fn check_rx_scale(f: f64) -> Result<(), String> {
+    if (MIN_RX_SCALE..=MAX_RX_SCALE).contains(&f) {
+        Ok(())
+    } else {
+        Err(format!(
+            "rx_scale must be in {MIN_RX_SCALE}..={MAX_RX_SCALE} (the approximate model's r and x are the case's times it), got {f:e}"
+        ))
+    }
+}
 
 /// The paper's AMBO impedance factor: 1.5 for `case33bw` and `case69`, 1.3 for
 /// `case118zh`; `None` for other cases.
@@ -134,9 +150,9 @@ impl OpfConfig {
                 return bad(format!("{name} must be a positive number, got {v}"));
             }
         }
-        if !(self.c_v.is_finite() && self.c_v >= 0.0) {
+        if !(0.0..=MAX_C_V).contains(&self.c_v) {
             return bad(format!(
-                "c_v must be finite and non-negative, got {}",
+                "c_v must be in 0..={MAX_C_V:e} (MW per p.u. of violation), got {:e}",
                 self.c_v
             ));
         }
@@ -149,11 +165,7 @@ impl OpfConfig {
             ));
         }
         if let Some(f) = self.rx_scale {
-            if !(MIN_RX_SCALE..=MAX_RX_SCALE).contains(&f) {
-                return bad(format!(
-                    "rx_scale must be in {MIN_RX_SCALE}..={MAX_RX_SCALE} (the approximate model's r and x are the case's times it), got {f:e}"
-                ));
-            }
+            check_rx_scale(f).map_err(OpfError::Config)?;
         }
         if let Some(t) = self.solver.time_limit_s {
             if t.is_nan() || t <= 0.0 {

@@ -50,11 +50,7 @@ impl ModelBasedPolicy {
         let opf = match model {
             PolicyModel::Accurate => Opf::new(net, devices, config)?,
             PolicyModel::Approximate { rx_scale } => {
-                if !(rx_scale.is_finite() && rx_scale > 0.0) {
-                    return Err(OpfError::Config(format!(
-                        "rx_scale must be a positive number, got {rx_scale}"
-                    )));
-                }
+                super::config::check_rx_scale(rx_scale).map_err(OpfError::Config)?;
                 Opf::new(&net.with_scaled_impedance(rx_scale), devices, config)?
             }
         };

@@ -284,7 +284,10 @@ fn cut(mut table: ActionTable, steps: (usize, usize)) -> ActionTable {
 
 /// Moves a bad cache file into `<out>/.quarantine/cache/` (never deletes it).
 fn quarantine_file(out: &Path, path: &Path) -> Result<PathBuf, IoError> {
-    let root = out.join(runs::store::QUARANTINE_DIR).join("cache");
+    let quarantine = out.join(runs::store::QUARANTINE_DIR);
+    let root = quarantine.join("cache");
+    runs::io::refuse_symlink(&quarantine)?;
+    runs::io::refuse_symlink(&root)?;
     std::fs::create_dir_all(&root).map_err(runs::io::io_err("cannot create directory", &root))?;
     let stamp = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)

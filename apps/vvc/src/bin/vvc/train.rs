@@ -80,14 +80,15 @@ pub struct RunFlags {
 impl RunFlags {
     /// Checks the flags' values.
     pub fn check(&self) -> Result<()> {
-        if !(self.checkpoint_every.is_finite() && self.checkpoint_every >= 0.0) {
+        // The bounds `ess` uses for the same flags.
+        if !(0.0..=1e7).contains(&self.checkpoint_every) {
             bail!(
-                "--checkpoint-every must be a non-negative number of seconds, got {}",
+                "--checkpoint-every must be a number of seconds in [0, 1e7], got {}",
                 self.checkpoint_every
             );
         }
-        if self.threads == Some(0) {
-            bail!("--threads must be at least 1");
+        if let Some(t) = self.threads.filter(|t| !(1..=2).contains(t)) {
+            bail!("--threads must be 1 or 2 (the SAC update uses at most two), got {t}");
         }
         Ok(())
     }
@@ -161,6 +162,12 @@ pub fn run_cmd(args: &Args) -> Result<()> {
     };
     args.common.check()?;
     if let Some(t) = args.common.threads {
+        if !cfg.method.learns() {
+            bail!(
+                "--threads sets the SAC update's threads; method `{}` learns nothing: drop it",
+                cfg.method.label()
+            );
+        }
         cfg.sac.threads = t;
     }
     cfg.validate().map_err(anyhow::Error::msg)?;

@@ -249,7 +249,7 @@ fn run_in(
     // garbage of the store's own (a temporary file, a checkpoint its record never named).
     for stale in stale_temporaries(dir)
         .into_iter()
-        .chain(store::orphan_checkpoints(dir))
+        .chain(store::orphan_checkpoints(dir, resolved.key()))
     {
         store::remove_if_present(&stale)?;
         (ctx.notice)(&format!(
@@ -444,7 +444,11 @@ fn ensure_stage(first: &Stage, ctx: &RunContext<'_>) -> Result<(), RunError> {
         return Ok(());
     }
     let resolved = resolve(&first.cfg)?;
-    let rebuild = ctx.out_dir.join(".stages").join(&name);
+    let stages = ctx.out_dir.join(".stages");
+    let rebuild = stages.join(&name);
+    // The rebuild writes a whole run: never through a link out of `--out`.
+    runs::io::refuse_symlink(&stages)?;
+    runs::io::refuse_symlink(&rebuild)?;
     (ctx.notice)(&format!(
         "{name}: finished, but its {STAGE_FILE} was not kept (landed results keep only summaries): recomputing the stage ({} steps) in `{}`",
         summary.steps,
