@@ -168,7 +168,7 @@ impl Checkpoint {
     /// Reads a checkpoint file.
     pub fn read(path: impl AsRef<Path>) -> Result<Self, CheckpointError> {
         let path = path.as_ref();
-        let bytes = std::fs::read(path).map_err(|source| CheckpointError::Io {
+        let bytes = read_regular(path).map_err(|source| CheckpointError::Io {
             path: path.into(),
             source,
         })?;
@@ -204,6 +204,21 @@ pub fn canonical_header(bytes: &[u8]) -> Result<Vec<u8>, CheckpointError> {
     out.extend_from_slice(&text);
     out.extend_from_slice(&bytes[8 + n..]);
     Ok(out)
+}
+
+/// The bytes of the regular file at `path` (a link to one is followed): a device, pipe or
+/// directory in its place is an error, so a `checkpoint.json` or `summary.json` replaced
+/// by a link to `/dev/zero` cannot make a reader read until memory runs out. What
+/// [`write_atomic`] writes is always a regular file.
+pub fn read_regular(path: &Path) -> std::io::Result<Vec<u8>> {
+    let meta = std::fs::metadata(path)?;
+    if !meta.is_file() {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            "not a regular file (a device, pipe or directory where a file was written)",
+        ));
+    }
+    std::fs::read(path)
 }
 
 /// What [`write_atomic`] puts between a file's name and its writer's identity in the name
@@ -280,6 +295,25 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), CheckpointError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn only_a_regular_file_is_read() {
+        if Path::new("/dev/zero").exists() {
+            let e = read_regular(Path::new("/dev/zero")).unwrap_err();
+            assert!(e.to_string().contains("not a regular file"), "{e}");
+            let dir = std::env::temp_dir().join(format!("rdrl-regular-{}", std::process::id()));
+            std::fs::create_dir_all(&dir).unwrap();
+            let link = dir.join("summary.json");
+            let _ = std::fs::remove_file(&link);
+            std::os::unix::fs::symlink("/dev/zero", &link).unwrap();
+            assert!(read_regular(&link).is_err());
+            assert!(Checkpoint::read(&link).is_err());
+            std::fs::write(dir.join("a"), b"x").unwrap();
+            assert_eq!(read_regular(&dir.join("a")).unwrap(), b"x");
+            assert!(read_regular(&dir).is_err());
+            std::fs::remove_dir_all(&dir).unwrap();
+        }
+    }
 
     #[test]
     fn the_same_checkpoint_always_encodes_to_the_same_bytes() {

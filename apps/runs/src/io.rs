@@ -50,9 +50,10 @@ pub fn io_err<'a>(
     }
 }
 
-/// Reads a whole file.
+/// Reads a whole regular file ([`rdrl::checkpoint::read_regular`]: what the store wrote
+/// is one; a device or pipe in its place is an error, not an endless read).
 pub fn read_file(path: &Path) -> Result<Vec<u8>, IoError> {
-    std::fs::read(path).map_err(io_err("cannot read", path))
+    rdrl::checkpoint::read_regular(path).map_err(io_err("cannot read", path))
 }
 
 /// Writes `bytes` to `path` atomically ([`rdrl::checkpoint::write_atomic`]: temporary

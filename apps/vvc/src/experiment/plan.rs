@@ -109,7 +109,7 @@ pub fn finished_in(dir: &Path) -> Vec<RunSummary> {
     paths.sort();
     paths
         .iter()
-        .filter_map(|p| serde_json::from_str(&std::fs::read_to_string(p).ok()?).ok())
+        .filter_map(|p| serde_json::from_slice(&runs::io::read_file(p).ok()?).ok())
         .collect()
 }
 

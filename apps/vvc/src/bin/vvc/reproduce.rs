@@ -316,7 +316,7 @@ pub fn seal_cmd(args: &SealArgs) -> Result<()> {
     let (mut sealed, mut rekeyed, mut already) = (0, 0, 0);
     for dir in folders {
         let path = dir.join("config.toml");
-        let text = std::fs::read_to_string(&path)
+        let text = grid::input::read_text(&path)
             .map_err(|e| anyhow::anyhow!("cannot read {}: {e}", path.display()))?;
         let cfg = vvc::experiment::RunConfig::from_toml(&text)
             .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;

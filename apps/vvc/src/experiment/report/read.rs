@@ -96,9 +96,9 @@ pub(super) fn read_runs(dir: &Path) -> Result<Vec<Finished>, ReportError> {
 fn read_run(p: &Path) -> Result<Finished, ReportError> {
     runs::store::check_finished(p, &REQUIRED).map_err(|why| read_err(p, why))?;
     let sp = p.join("summary.json");
-    let text = std::fs::read_to_string(&sp).map_err(|e| read_err(&sp, e.to_string()))?;
+    let bytes = runs::io::read_file(&sp).map_err(|e| read_err(&sp, e.to_string()))?;
     let summary: RunSummary =
-        serde_json::from_str(&text).map_err(|e| read_err(&sp, e.to_string()))?;
+        serde_json::from_slice(&bytes).map_err(|e| read_err(&sp, e.to_string()))?;
     let s = &summary;
     if !runs::store::safe_name(&s.case) || s.case.starts_with('.') {
         return Err(read_err(
@@ -150,7 +150,8 @@ fn read_run(p: &Path) -> Result<Finished, ReportError> {
         }
     }
     let dp = p.join("days.csv");
-    let mut reader = csv::Reader::from_path(&dp).map_err(|e| read_err(&dp, e.to_string()))?;
+    let text = runs::io::read_file(&dp).map_err(|e| read_err(&dp, e.to_string()))?;
+    let mut reader = csv::Reader::from_reader(text.as_slice());
     let days = reader
         .deserialize()
         .collect::<Result<Vec<DayRow>, _>>()
