@@ -186,6 +186,10 @@ fn clamped_or_unsatisfiable_settings_are_refused_before_anything_runs() {
             "eval_limit = 1000: the test set has 45 days",
         ),
         (
+            vec!["reproduce", "--tasks", "rl-adn,rl-adn", "--plan", "--out", o],
+            "--tasks lists `rl-adn` twice",
+        ),
+        (
             vec![
                 "train", "--method", "brdrl", "--lambda", "0.1", "--first-lambda", "0.3",
                 "--days", "100", "--first-days", "5", "--out", o,

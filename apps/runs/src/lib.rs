@@ -10,8 +10,10 @@
 //!   manifests, checkpoint records, quarantine;
 //! * [`io`] — atomic files, CSV/JSON writers, file locks that say whom they wait for;
 //! * [`progress`] — the steps a progress display is told of, by cost;
-//! * [`plot`] — SVG line charts.
+//! * [`plot`] — SVG line charts;
+//! * [`args`] — checks of command-line lists.
 
+pub mod args;
 pub mod hash;
 pub mod identity;
 pub mod io;

@@ -464,6 +464,17 @@ fn endless_inputs_and_unused_method_flags_are_refused() {
         let e = refused(&a);
         assert!(e.contains(want), "{args:?}: {e}");
     }
+    let e = refused(&["reproduce", "--seeds", "0,0", "--plan", "--out", &out]);
+    assert!(e.contains("--seeds lists `0` twice"), "{e}");
+    let e = refused(&[
+        "reproduce",
+        "--cases",
+        "case33bw,case33bw",
+        "--plan",
+        "--out",
+        &out,
+    ]);
+    assert!(e.contains("--cases lists `case33bw` twice"), "{e}");
     let e = refused(&["reproduce", "--jobs", "100000", "--plan", "--out", &out]);
     assert!(e.contains("--jobs") && e.contains("100000"), "{e}");
     assert!(!std::path::Path::new(&out).exists(), "nothing ran");

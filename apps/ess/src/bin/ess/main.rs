@@ -361,7 +361,10 @@ fn plan(repro: &Reproduction, preset: &Preset, args: &RunArgs) -> Result<()> {
 fn reproduce(args: ReproduceArgs) -> Result<()> {
     let mut preset = Preset::named(&args.preset).map_err(anyhow::Error::msg)?;
     if !args.tasks.is_empty() {
-        preset = preset.on_tasks(args.tasks.iter().map(|&t| t.into()).collect());
+        let tasks: Vec<Task> = args.tasks.iter().map(|&t| t.into()).collect();
+        let names: Vec<&str> = tasks.iter().map(|t| t.name()).collect();
+        runs::args::refuse_repeats("--tasks", &names).map_err(anyhow::Error::msg)?;
+        preset = preset.on_tasks(tasks);
     }
     let repro = Reproduction::new(&preset).map_err(anyhow::Error::msg)?;
     if args.plan {

@@ -59,6 +59,8 @@ pub struct Args {
 /// Runs the command.
 pub fn run_cmd(args: &Args) -> Result<()> {
     let jobs = usize::from(args.jobs);
+    runs::args::refuse_repeats("--cases", &args.cases).map_err(anyhow::Error::msg)?;
+    runs::args::refuse_repeats("--seeds", &args.seeds).map_err(anyhow::Error::msg)?;
     args.common.check()?;
     if let Some(days) = args.days {
         if days == 0 || days > vvc::experiment::config::MAX_DAYS {
