@@ -211,8 +211,8 @@ pub const MAX_LOAD_MULTIPLIER: f64 = 100.0;
 /// Most devices a devices file may list.
 pub const MAX_DEVICES: usize = 10_000;
 
-/// Largest device rating accepted, MVAr or MW (100 GW: beyond any distribution device,
-/// and below the point where the OPF's scaling or the f32 action box breaks down).
+/// Largest device rating accepted, MVAr or MW (100 GW: beyond any distribution device;
+/// 1e300 MVAr, which a hostile corpus tried, ended in a solver status).
 pub const MAX_RATING: f64 = 1e5;
 
 impl Device {
