@@ -213,7 +213,7 @@ fn concurrent_processes_share_one_output_folder_and_empty_shards_succeed() {
         [
             "reproduce",
             "--cases",
-            "case33bw,case33bw",
+            "case33bw",
             "--days",
             "2",
             "--jobs",
