@@ -187,8 +187,9 @@ pub fn canonical_header(bytes: &[u8]) -> Result<Vec<u8>, CheckpointError> {
         .get(..8)
         .map(|b| u64::from_le_bytes(b.try_into().unwrap_or([0; 8])) as usize)
         .ok_or_else(|| bad("shorter than its length".into()))?;
-    let header = bytes
-        .get(8..8 + n)
+    let header = 8usize
+        .checked_add(n)
+        .and_then(|end| bytes.get(8..end))
         .ok_or_else(|| bad(format!("length {n} beyond the file")))?;
     let mut top: BTreeMap<String, serde_json::Value> =
         serde_json::from_slice(header).map_err(|e| bad(e.to_string()))?;
@@ -312,6 +313,16 @@ mod tests {
             assert_eq!(read_regular(&dir.join("a")).unwrap(), b"x");
             assert!(read_regular(&dir).is_err());
             std::fs::remove_dir_all(&dir).unwrap();
+        }
+    }
+
+    #[test]
+    fn a_header_length_beyond_the_file_is_an_error_not_an_overflow() {
+        for n in [u64::MAX, u64::MAX - 7, 100] {
+            let mut bytes = n.to_le_bytes().to_vec();
+            bytes.extend_from_slice(b"{}");
+            let e = canonical_header(&bytes).unwrap_err();
+            assert!(e.to_string().contains("beyond the file"), "{n}: {e}");
         }
     }
 

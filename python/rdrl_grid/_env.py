@@ -249,8 +249,8 @@ class RustVectorEnv(gym.vector.VectorEnv):
         if seed is None:
             seeds: List[Optional[int]] = [None] * n
         elif isinstance(seed, (int, np.integer, bool, np.bool_, float, str, bytes)):
-            seeds = [_check_seed(seed)]  # raises for all but a non-negative integer
-            seeds = [_check_seed(seeds[0] + i) for i in range(n)]
+            first = _check_seed(seed)  # raises for all but a non-negative integer
+            seeds = [_check_seed(first + i) for i in range(n)]
         else:
             seeds = [None if s is None else _check_seed(s) for s in seed]
             if len(seeds) != n:
